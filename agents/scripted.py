@@ -1,0 +1,83 @@
+"""Scripted operators: the silent operator, a competent goal seeker, the worst-case adversary."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from agents.base import BaseOperator, heading, obstacle_slot
+from shared_env.field import desired_heading, wrap_angle
+
+
+class Idle(BaseOperator):
+    """u_h = 0: the operator lets go (Property 1 of the paper)."""
+
+    def act_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        return np.zeros(obs.shape[0])
+
+
+class GoalSeeking(BaseOperator):
+    """Proportional heading control toward the operator's own target, blind to obstacles.
+
+    a = clip(gain * bearing / U_h, -1, 1), bearing the target's bearing in the robot frame
+    (observation index 6).
+
+    Args:
+        gain: proportional gain (rad/s of u_h per rad of bearing).
+        u_h_max: U_h of the env (rad/s), to turn the rate into a deflection.
+    """
+
+    def __init__(self, gain: float = 2.0, u_h_max: float = 2.0, seed: int | None = None) -> None:
+        super().__init__(seed)
+        if gain <= 0 or u_h_max <= 0:
+            raise ValueError(f"gain={gain!r}, u_h_max={u_h_max!r} are invalid: must be > 0")
+        self.gain = gain
+        self.u_h_max = u_h_max
+
+    def act_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        return self.gain * obs[:, 6] / self.u_h_max
+
+
+class WorstCaseAdversary(BaseOperator):
+    """The adversary of Property 2 at full strength.
+
+    While the filter's field is on, u_h = U_h sgn(theta_tilde): the full rate that grows the
+    heading error (Eq. 19). theta_tilde is computed afresh at the current pose from the field of
+    the active obstacle (the nearest one in the observation) and the goal point in ``info``, so
+    the sign is never one step stale. While the field is off, a full turn toward the nearest
+    obstacle's centre (saturated proportional steering, so it then drives straight at it rather
+    than circling).
+
+    Args:
+        aim_gain: deflection per radian of bearing error while aiming at the obstacle.
+    """
+
+    def __init__(self, aim_gain: float = 5.0, seed: int | None = None) -> None:
+        super().__init__(seed)
+        if aim_gain <= 0:
+            raise ValueError(f"aim_gain={aim_gain!r} is invalid: must be > 0")
+        self.aim_gain = aim_gain
+
+    def act_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        _, bearing, _ = obstacle_slot(obs, 0)
+        toward = np.clip(self.aim_gain * bearing, -1.0, 1.0)
+        active = np.asarray(info.get("active_obstacle", np.full(obs.shape[0], -1))) >= 0
+        if not active.any():
+            return toward
+        goals = np.asarray(info.get("goal_point"), dtype=np.float64).reshape(obs.shape[0], -1)
+        actions = toward.copy()
+        theta = heading(obs)
+        clearance, _, radius = obstacle_slot(obs, 0)
+        for i in np.flatnonzero(active):
+            gx, gy = goals[i, 0], goals[i, 1]
+            if not (math.isfinite(gx) and math.isfinite(gy)):
+                continue
+            distance = clearance[i] + radius[i]
+            cx = obs[i, 0] + distance * math.cos(theta[i] + bearing[i])
+            cy = obs[i, 1] + distance * math.sin(theta[i] + bearing[i])
+            theta_d = desired_heading(obs[i, 0], obs[i, 1], gx, gy, cx, cy, radius[i])
+            theta_tilde = wrap_angle(theta[i] - theta_d)
+            actions[i] = 1.0 if theta_tilde >= 0.0 else -1.0
+        return actions

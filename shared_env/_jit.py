@@ -1,0 +1,33 @@
+"""The one place that decides how the step kernel is compiled.
+
+Every scalar function of the math modules is decorated with :func:`jit`. With numba available
+and ``NUMBA_DISABLE_JIT`` unset they are compiled in nopython mode (cached on disk); with
+``NUMBA_DISABLE_JIT=1`` numba returns the plain Python functions, so the same code runs as pure
+Python for debugging and coverage.
+
+The kernel never allocates: every array it touches is preallocated by the caller. That lets it
+be compiled without numba's reference counting (``_nrt=False``), which otherwise puts atomic
+increments on every array passed between the kernel's small functions and made a step several
+times slower. Numba versions that do not know the option compile with reference counting.
+"""
+
+from __future__ import annotations
+
+import numba
+
+
+def _njit(**options):
+    try:
+        decorator = numba.njit(_nrt=False, **options)
+    except (TypeError, KeyError, ValueError):  # pragma: no cover - older/newer numba
+        decorator = numba.njit(**options)
+    return decorator
+
+
+#: Compile a scalar kernel function (nopython, cached, no fast-math so NaN checks stay exact).
+jit = _njit(cache=True, nogil=True)
+
+#: Compile a batched kernel whose outer loop is ``numba.prange``.
+jit_parallel = _njit(cache=True, nogil=True, parallel=True)
+
+prange = numba.prange

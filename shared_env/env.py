@@ -1,0 +1,278 @@
+"""SharedControl-v0: a unicycle steered by an operator through an always-on safety filter."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from shared_env import kernel as K
+from shared_env.batch import KernelState, validate_action
+from shared_env.config import EnvConfig
+from shared_env.filters import SafetyFilter, make_filter
+from shared_env.filters.compiled import CompiledFilter
+from shared_env.scenarios import Episode, Scenario, make_scenario
+from shared_env.theory import check_guarantees, enforce_guarantees
+
+RewardFn = Callable[[dict[str, Any]], float]
+
+
+def resolve_config(config: EnvConfig | Mapping[str, Any] | None) -> EnvConfig:
+    """An EnvConfig from None (defaults), a mapping of overrides, or an EnvConfig."""
+    if config is None:
+        return EnvConfig()
+    if isinstance(config, EnvConfig):
+        return config
+    if isinstance(config, Mapping):
+        return EnvConfig.from_mapping(config)
+    raise ValueError(f"config={config!r} is invalid: give a mapping of overrides or an EnvConfig")
+
+
+def resolve_reward(
+    config: EnvConfig, reward: str | RewardFn | None
+) -> tuple[EnvConfig, RewardFn | None]:
+    """Apply ``reward=`` ("operator", "adversary", a callable, or None for the config's kind)."""
+    if reward is None:
+        return config, None
+    if isinstance(reward, str):
+        return config.replace({"reward.kind": reward}), None
+    if callable(reward):
+        return config, reward
+    raise ValueError(f"reward={reward!r} is invalid: 'operator', 'adversary' or a callable")
+
+
+def observation_bounds(k_obstacles: int) -> tuple[np.ndarray, np.ndarray]:
+    """Low and high of the observation Box (see the index table of SharedControlEnv)."""
+    size = K.observation_size(k_obstacles)
+    limit = K.OBS_LIMIT
+    low = np.full(size, -limit, dtype=np.float32)
+    high = np.full(size, limit, dtype=np.float32)
+    low[2:4], high[2:4] = -1.0, 1.0
+    low[4], low[5] = 0.0, 0.0
+    low[6], high[6] = -math.pi, math.pi
+    for k in range(k_obstacles):
+        base = K.OBS_HEAD + K.OBS_PER_OBSTACLE * k
+        low[base + 1], high[base + 1] = -math.pi, math.pi
+        low[base + 2] = 0.0
+    low[-1], high[-1] = 0.0, 1.0
+    return low, high
+
+
+def check_filter_guarantees(
+    config: EnvConfig, safety_filter: SafetyFilter, scenario: Scenario, context: str
+) -> None:
+    """Warn or raise (``config.guarantees``) when the paper's guarantees do not hold."""
+    if not getattr(safety_filter, "paper_guarantees", False):
+        return
+    inflate = config.robot.radius
+    radii = [(ob.r_o + inflate, ob.r_d + inflate) for ob in scenario.obstacles]
+    if scenario.random_obstacles:
+        low, _ = scenario.radius_range
+        radii.append((low + inflate, low + scenario.danger_margin + inflate))
+    enforce_guarantees(check_guarantees(config, radii), config.guarantees, context)
+
+
+class SharedControlEnv(gym.Env):
+    """
+    ## Description
+
+    A unicycle robot (a smart wheelchair, an iRobot Create) drives at a set forward speed v among
+    circular obstacles. The agent is the *operator*: it steers with a joystick deflection that is
+    turned into an angular-velocity command u_h. An always-on safety filter fuses u_h with its own
+    command so that the robot does not collide while the operator keeps control away from
+    obstacles. The reference filter (``filter="harmonic"``) is the shared controller of
+    C. Ton, Z. Kan, S. S. Mehta, "Obstacle avoidance control of a human-in-the-loop mobile robot
+    system using harmonic potential fields", Robotica (2017): a harmonic potential field
+    (Eq. 3-5), a terminal sliding-mode controller with a robust term (Eq. 12) and the allocation
+    k_s with a hysteresis set (Eq. 13-16)::
+
+        omega = k_s u_a + (1 - k_s) u_h          (Eq. 2)
+
+    Each step holds omega over dt and moves the robot on the exact arc of Eq. (1). The operator
+    has a target of its own that the filter never sees.
+
+    ## Action Space
+
+    ``Box(-1, 1, (1,), float32)``: the joystick deflection a; ``u_h = U_h * a`` (rad/s, positive
+    counter-clockwise). Values outside [-1, 1] are clipped to it; NaN, inf or a shape other than
+    (1,) raise ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(shape=(7 + 3K + 2,), float32)`` with K = ``config.obstacles_observed`` (default 3):
+
+    | Index        | Observation                                                  | Unit  |
+    |--------------|--------------------------------------------------------------|-------|
+    | 0            | x (world frame)                                              | m     |
+    | 1            | y (world frame)                                              | m     |
+    | 2            | cos(theta)                                                   |       |
+    | 3            | sin(theta)                                                   |       |
+    | 4            | forward speed v                                              | m/s   |
+    | 5            | distance to the operator's target                            | m     |
+    | 6            | bearing of the target in the robot frame, (-pi, pi]          | rad   |
+    | 7 + 3k       | clearance d - r_o of the k-th nearest obstacle               | m     |
+    | 8 + 3k       | bearing of its centre in the robot frame                     | rad   |
+    | 9 + 3k       | its radius r_o (robot radius included)                       | m     |
+    | 7 + 3K       | omega applied over the last step                             | rad/s |
+    | 8 + 3K       | k_s of the last step                                         |       |
+
+    Obstacles are ordered by clearance; absent slots hold clearance 100, bearing 0, radius 0.
+    Positions, distances and omega are clamped to +-1e4 (the Box bounds); bearings lie in
+    [-pi, pi].
+
+    ## Rewards
+
+    ``reward="operator"`` (default): progress toward the target (per metre), a reach bonus, a
+    collision penalty, an out-of-bounds penalty, a time cost per second and an intervention
+    penalty ``w (omega - u_h)^2 dt`` (``reward.intervention``, default 0). ``"adversary"``:
+    reduction of the clearance to the nearest obstacle, a collision bonus and the time cost. A
+    callable ``reward(info) -> float`` replaces both. The terms are in ``info["reward_terms"]``.
+
+    ## Starting State
+
+    From the scenario: a fixed pose, a named start (``paper-single``: "Z1", "Z2", "Z3"), or a
+    pose sampled uniformly in the safe set M_s with a uniform heading; the target likewise.
+    ``reset(options={"start": (x, y, theta), "target": (x, y), "scenario": ...})`` overrides
+    them for one episode. A start inside an obstacle raises ``ValueError``.
+
+    ## Episode End
+
+    Terminated on collision (d < r_o for some obstacle anywhere along the step's arc), on reaching
+    the target (distance < ``target_radius``) or on leaving the workspace. Truncated after
+    ``max_steps`` steps (default 1200, 60 s at dt = 0.05 s).
+
+    ## Info
+
+    Every step: ``t``, ``u_h``, ``u_a``, ``omega_command`` (before limits), ``omega`` (applied),
+    ``k_s``, ``zone`` ("safe", "hysteresis", "danger"), ``active_obstacle`` (-1 if none),
+    ``goal_point`` (None until a field has been switched on), ``theta_d``, ``theta_tilde``
+    (0 when no field is on, see ``active_obstacle``), ``adversarial``
+    (sgn(u_h) == sgn(theta_tilde) != 0), ``clearance`` (min over obstacles of d - r_o),
+    ``step_clearance`` and ``step_center_distance`` (their minima along the step's arc, the latter
+    for R_m of Eq. 29), ``collision``, ``success``, ``out_of_bounds``, ``target_distance``, ``v``,
+    ``perturbation``, ``goal_switched``, ``feasible``, ``fallback``, ``pose`` and
+    ``reward_terms``. The zone and k_s refer to the pose at which the filter decided.
+
+    ## Arguments
+
+    ```python
+    import gymnasium as gym
+    import shared_env
+
+    env = gym.make("shared_env/SharedControl-v0", scenario="paper-room", filter="harmonic",
+                   config={"k_a1": 0.7, "robot": {"omega_max": 1.5}}, render_mode=None)
+    ```
+
+    * ``scenario``: a name from :func:`shared_env.list_scenarios` or a :class:`Scenario`.
+    * ``filter``: "harmonic" (default), "none", or any :class:`SafetyFilter`.
+    * ``config``: nested mapping of overrides of :class:`EnvConfig`; unknown keys raise.
+    * ``reward``: "operator", "adversary" or a callable (see Rewards).
+    * ``render_mode``: None, "human" or "rgb_array" (``render_fps = 1/dt``).
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "paper-room",
+        filter: str | SafetyFilter = "harmonic",  # noqa: A002 - the documented keyword
+        config: EnvConfig | Mapping[str, Any] | None = None,
+        render_mode: str | None = None,
+        reward: str | RewardFn | None = None,
+    ) -> None:
+        self.config, self.reward_fn = resolve_reward(resolve_config(config), reward)
+        self.scenario = make_scenario(scenario)
+        self.safety_filter = make_filter(filter, self.config)
+        if isinstance(self.safety_filter, CompiledFilter):
+            self.safety_filter.config = self.config
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode={render_mode!r} is invalid: choose from "
+                f"{self.metadata['render_modes']}"
+            )
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.config.dt}
+        check_filter_guarantees(self.config, self.safety_filter, self.scenario, "SharedControl-v0")
+        self.state = KernelState(1, self.config, self.safety_filter, self.scenario)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        low, high = observation_bounds(self.config.obstacles_observed)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.episode: Episode | None = None
+        self._seeded = False
+        self._renderer: Any = None
+
+    # --- gymnasium API ----------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        if seed is not None or not self._seeded:
+            self.state.seed(0, self.np_random)
+            self._seeded = True
+        options = dict(options or {})
+        if "scenario" in options:
+            self.state.write_spec(0, make_scenario(options.pop("scenario")))
+        start = options.pop("start", None)
+        target = options.pop("target", None)
+        if options:
+            raise ValueError(
+                f"reset options {sorted(options)} are invalid: known options are "
+                "'scenario', 'start', 'target'"
+            )
+        self.state.reset(0, start, target)
+        self.episode = self.state.episode(0)
+        if self.render_mode is not None:
+            self._ensure_renderer().reset(self)
+            if self.render_mode == "human":
+                self.render()
+        return self.state.obs[0].copy(), self.state.info(0)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self.episode is None:
+            raise RuntimeError("SharedControl-v0: call reset() before step()")
+        self.state.step_one(0, validate_action(action))
+        out = self.state.outputs[0]
+        info = self.state.info(0)
+        reward = (
+            float(self.reward_fn(info)) if self.reward_fn is not None else float(out[K.O_REWARD])
+        )
+        if self._renderer is not None:
+            self._renderer.record(self, info)
+        if self.render_mode == "human":
+            self.render()
+        return (
+            self.state.obs[0].copy(),
+            reward,
+            bool(out[K.O_TERMINATED]),
+            bool(out[K.O_TRUNCATED]),
+            info,
+        )
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("SharedControl-v0: render() called with render_mode=None")
+            return None
+        return self._ensure_renderer().render(self)
+
+    def _ensure_renderer(self) -> Any:
+        """The renderer, created on first use (pygame is imported only then)."""
+        if self._renderer is None:
+            from shared_env.render import Renderer
+
+            self._renderer = Renderer(self)
+            if self.episode is not None:
+                self._renderer.reset(self)
+        return self._renderer
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

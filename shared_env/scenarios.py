@@ -1,0 +1,401 @@
+"""Named scenarios: the paper's set-ups, the overlap cases of Fig. 5/16, and random fields.
+
+A :class:`Scenario` is a value (frozen, hashable, printable, ``to_dict``-able). Each episode is
+drawn from it by the compiled sampler :func:`shared_env.kernel.sample_episode`, which fills in
+whatever the scenario leaves open (the start pose, the operator's target, randomly placed
+obstacles) from the environment's own random stream and adds the robot radius to every obstacle
+radius (Sec. 3.1); :meth:`Scenario.sample` runs the same sampler outside an environment.
+
+The paper gives the obstacle radius (0.37 m), the room (5.5 m x 5.5 m) and the starts Z1-Z3 of
+Fig. 11, but not r_d, r_h or the obstacle positions; the values chosen here are r_d = 0.9 m and
+r_h = 1.1 m (R_m up to 0.82 m is reported inside M_d in Table I, so r_d > 0.82 m), and the
+positions below.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from shared_env import kernel as K
+
+#: Obstacle radius of the paper's experiments (Sec. 4.1).
+PAPER_RADIUS = 0.37
+#: Danger and hysteresis radii chosen for the paper's obstacles (not given in the paper).
+PAPER_R_D = 0.9
+PAPER_R_H = 1.1
+#: Starts of Fig. 11 / Table I: (x, y, theta).
+PAPER_STARTS: dict[str, tuple[float, float, float]] = {
+    "Z1": (0.785, 0.925, -0.2569),
+    "Z2": (0.735, 0.712, -0.2569),
+    "Z3": (0.689, 0.502, -0.2569),
+}
+#: Distance from Z1 to the obstacle centre along Z1's heading (not given in the paper).
+PAPER_SINGLE_DISTANCE = 2.0
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A circular obstacle: centre, radius r_o, danger radius r_d and hysteresis radius r_h."""
+
+    x: float
+    y: float
+    r_o: float = PAPER_RADIUS
+    r_d: float = PAPER_R_D
+    r_h: float = PAPER_R_H
+
+    def validate(self, name: str = "obstacle") -> None:
+        """Raise ValueError naming the field when r_o <= 0, r_d <= r_o or r_h <= r_d."""
+        for key in ("x", "y", "r_o", "r_d", "r_h"):
+            value = getattr(self, key)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"{name}.{key}={value!r} is invalid: must be a finite number")
+        if self.r_o <= 0:
+            raise ValueError(f"{name}.r_o={self.r_o!r} is invalid: must be > 0")
+        if self.r_d <= self.r_o:
+            raise ValueError(f"{name}.r_d={self.r_d!r} is invalid: must be > r_o={self.r_o!r}")
+        if self.r_h <= self.r_d:
+            raise ValueError(f"{name}.r_h={self.r_h!r} is invalid: must be > r_d={self.r_d!r}")
+
+    def as_row(self, robot_radius: float = 0.0) -> list[float]:
+        """Kernel row (x, y, r_o, r_d, r_h) with the robot radius added to the three radii."""
+        return [
+            self.x,
+            self.y,
+            self.r_o + robot_radius,
+            self.r_d + robot_radius,
+            self.r_h + robot_radius,
+        ]
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One concrete episode: obstacle rows (radii inflated), start pose, target and bounds."""
+
+    obstacles: np.ndarray
+    start: tuple[float, float, float]
+    target: tuple[float, float]
+    bounds: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A family of episodes.
+
+    Attributes:
+        name: identifier.
+        obstacles: fixed obstacles.
+        bounds: workspace (x_min, x_max, y_min, y_max); leaving it ends the episode.
+        start: fixed start pose (x, y, theta), or None to sample one in M_s.
+        target: the operator's fixed target (x, y), or None to sample one.
+        random_obstacles: number of extra obstacles sampled per episode.
+        radius_range: (min, max) r_o of sampled obstacles.
+        danger_margin: r_d - r_o of sampled obstacles.
+        hysteresis_margin: r_h - r_d of sampled obstacles.
+        wall_margin: sampled starts, targets and obstacles keep this far from the walls.
+        min_target_distance: sampled targets lie at least this far from the start.
+        obstacle_gap: least free gap between the boundaries of sampled obstacles.
+        named_starts: starts selectable by name in ``reset(options={"start": name})``.
+        description: one line for listings.
+    """
+
+    name: str
+    obstacles: tuple[Obstacle, ...] = ()
+    bounds: tuple[float, float, float, float] = (0.0, 10.0, 0.0, 10.0)
+    start: tuple[float, float, float] | None = None
+    target: tuple[float, float] | None = None
+    random_obstacles: int = 0
+    radius_range: tuple[float, float] = (0.2, 0.5)
+    danger_margin: float = 0.5
+    hysteresis_margin: float = 0.2
+    wall_margin: float = 0.4
+    min_target_distance: float = 2.0
+    obstacle_gap: float = 0.3
+    named_starts: tuple[tuple[str, tuple[float, float, float]], ...] = ()
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        for j, obstacle in enumerate(self.obstacles):
+            obstacle.validate(f"scenario {self.name!r}: obstacles[{j}]")
+        x_min, x_max, y_min, y_max = self.bounds
+        if not (x_min < x_max and y_min < y_max):
+            raise ValueError(f"scenario {self.name!r}: bounds={self.bounds!r} is invalid")
+        if self.random_obstacles < 0:
+            raise ValueError(
+                f"scenario {self.name!r}: random_obstacles={self.random_obstacles!r} must be >= 0"
+            )
+        low, high = self.radius_range
+        if not 0 < low <= high:
+            raise ValueError(f"scenario {self.name!r}: radius_range={self.radius_range!r} invalid")
+        spare = min(x_max - x_min, y_max - y_min) - 2 * self.wall_margin
+        if spare <= (2 * high if self.random_obstacles else 0.0):
+            raise ValueError(
+                f"scenario {self.name!r}: bounds={self.bounds!r} leave no room inside "
+                f"wall_margin={self.wall_margin!r}"
+            )
+        if self.danger_margin <= 0 or self.hysteresis_margin <= 0:
+            raise ValueError(
+                f"scenario {self.name!r}: danger_margin={self.danger_margin!r} and "
+                f"hysteresis_margin={self.hysteresis_margin!r} must be > 0"
+            )
+
+    @property
+    def max_obstacles(self) -> int:
+        """Largest number of obstacles an episode of this scenario can have."""
+        return len(self.obstacles) + self.random_obstacles
+
+    def with_start(self, start: str | tuple[float, float, float] | None) -> Scenario:
+        """A copy with a fixed start (a pose, or a name from ``named_starts``)."""
+        return replace(self, start=self.resolve_start(start))
+
+    def resolve_start(self, start: Any) -> tuple[float, float, float] | None:
+        """A start pose from a pose or one of ``named_starts``; ValueError naming it otherwise."""
+        if start is None:
+            return None
+        if isinstance(start, str):
+            names = dict(self.named_starts)
+            if start not in names:
+                raise ValueError(
+                    f"start={start!r} is invalid for scenario {self.name!r}: "
+                    f"named starts are {sorted(names)}"
+                )
+            return names[start]
+        values = tuple(float(v) for v in np.asarray(start, dtype=float).ravel())
+        if len(values) != 3 or not all(math.isfinite(v) for v in values):
+            raise ValueError(f"start={start!r} is invalid: expected finite (x, y, theta)")
+        return values  # type: ignore[return-value]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form, for files next to results."""
+        return asdict(self)
+
+    # --- sampling ------------------------------------------------------------------------------
+    def write_spec(
+        self,
+        spec_row: np.ndarray,
+        fixed_rows: np.ndarray,
+        robot_radius: float = 0.0,
+        start: Any = None,
+        target: Any = None,
+    ) -> None:
+        """Write this scenario (with per-episode ``start``/``target`` overrides) for the kernel.
+
+        Args:
+            spec_row: one row of the kernel's episode specification (``kernel.SP_*``).
+            fixed_rows: array (>= len(obstacles), 5) receiving the fixed obstacles (radii as
+                given; the kernel adds the robot radius).
+            robot_radius: added to every obstacle radius (Sec. 3.1).
+            start, target: overrides for this episode (a pose or start name; a point).
+        """
+        start_pose = self.resolve_start(start) if start is not None else self.start
+        target_point = _as_point(target, "target") if target is not None else self.target
+        spec_row[:] = 0.0
+        spec_row[K.SP_XMIN : K.SP_YMAX + 1] = self.bounds
+        spec_row[K.SP_WALL] = self.wall_margin
+        spec_row[K.SP_MIN_TARGET] = self.min_target_distance
+        if start_pose is not None:
+            spec_row[K.SP_HAS_START] = 1.0
+            spec_row[K.SP_START_X : K.SP_START_THETA + 1] = start_pose
+        if target_point is not None:
+            spec_row[K.SP_HAS_TARGET] = 1.0
+            spec_row[K.SP_TARGET_X : K.SP_TARGET_Y + 1] = target_point
+        spec_row[K.SP_N_FIXED] = len(self.obstacles)
+        spec_row[K.SP_N_RANDOM] = self.random_obstacles
+        spec_row[K.SP_R_MIN], spec_row[K.SP_R_MAX] = self.radius_range
+        spec_row[K.SP_DANGER_MARGIN] = self.danger_margin
+        spec_row[K.SP_HYSTERESIS_MARGIN] = self.hysteresis_margin
+        spec_row[K.SP_INFLATE] = robot_radius
+        spec_row[K.SP_GAP] = self.obstacle_gap
+        for j, ob in enumerate(self.obstacles):
+            fixed_rows[j] = (ob.x, ob.y, ob.r_o, ob.r_d, ob.r_h)
+
+    def sample(
+        self,
+        rng: np.random.Generator | int | None = None,
+        robot_radius: float = 0.0,
+        start: Any = None,
+        target: Any = None,
+    ) -> Episode:
+        """Draw one episode outside an environment, with the kernel's sampler.
+
+        ``rng`` (a Generator or a seed) seeds the kernel stream, so the same seed gives the same
+        episode as the first episode of an environment reset with that seed.
+        """
+        generator = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        arrays = K.allocate(1, self.max_obstacles, 2, 0)
+        self.write_spec(arrays["spec"][0], arrays["fixed"][0], robot_radius, start, target)
+        arrays["rng"][0] = np.uint64(generator.integers(0, 2**63))
+        status = K.sample_episode(
+            0,
+            arrays["spec"],
+            arrays["fixed"],
+            arrays["obstacles"],
+            arrays["fstate"],
+            arrays["istate"],
+            arrays["rng"],
+        )
+        raise_for_status(status, self, arrays["spec"][0])
+        return episode_from_arrays(
+            arrays["fstate"][0], arrays["obstacles"][0], int(arrays["istate"][0, K.I_N_OBSTACLES])
+        )
+
+
+def episode_from_arrays(
+    fstate_row: np.ndarray, obstacle_rows: np.ndarray, n_obstacles: int
+) -> Episode:
+    """The Episode held in one env's kernel rows (start = the pose at reset)."""
+    return Episode(
+        obstacles=obstacle_rows[:n_obstacles].copy(),
+        start=(float(fstate_row[K.S_X]), float(fstate_row[K.S_Y]), float(fstate_row[K.S_THETA])),
+        target=(float(fstate_row[K.S_TARGET_X]), float(fstate_row[K.S_TARGET_Y])),
+        bounds=(
+            float(fstate_row[K.S_XMIN]),
+            float(fstate_row[K.S_XMAX]),
+            float(fstate_row[K.S_YMIN]),
+            float(fstate_row[K.S_YMAX]),
+        ),
+    )
+
+
+def raise_for_status(status: int, scenario: Scenario, spec_row: np.ndarray) -> None:
+    """Turn a kernel sampling status into a ValueError that names what failed."""
+    if status == K.STATUS_OK:
+        return
+    if status == K.STATUS_START_INSIDE:
+        start = tuple(float(v) for v in spec_row[K.SP_START_X : K.SP_START_THETA + 1])
+        raise ValueError(f"start={start!r} is invalid: it lies inside an obstacle (d < r_o)")
+    what = {
+        K.STATUS_NO_START: "no start in the safe set M_s",
+        K.STATUS_NO_TARGET: "no target clear of the obstacles' danger sets",
+        K.STATUS_NO_OBSTACLE: "no place for a random obstacle clear of start, target and others",
+    }[status]
+    raise ValueError(
+        f"scenario {scenario.name!r}: found {what} in {K.MAX_ATTEMPTS} attempts; "
+        "enlarge the bounds or reduce the obstacles"
+    )
+
+
+def _as_point(value: Any, name: str) -> tuple[float, float]:
+    values = tuple(float(v) for v in np.asarray(value, dtype=float).ravel())
+    if len(values) != 2 or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"{name}={value!r} is invalid: expected finite (x, y)")
+    return values  # type: ignore[return-value]
+
+
+# --- the named scenarios ---------------------------------------------------------------------
+
+
+def paper_single(start: str | tuple[float, float, float] = "Z1") -> Scenario:
+    """One obstacle of radius 0.37 m; Z1 lies on the singular line aimed at its centre."""
+    z1x, z1y, heading = PAPER_STARTS["Z1"]
+    cx = z1x + PAPER_SINGLE_DISTANCE * math.cos(heading)
+    cy = z1y + PAPER_SINGLE_DISTANCE * math.sin(heading)
+    base = Scenario(
+        name="paper-single",
+        obstacles=(Obstacle(cx, cy),),
+        bounds=(-1.0, 6.5, -3.0, 3.5),
+        target=(z1x + 4.5 * math.cos(heading), z1y + 4.5 * math.sin(heading)),
+        named_starts=tuple(PAPER_STARTS.items()),
+        description="one obstacle (r_o 0.37 m), the paper's starts Z1/Z2/Z3 (Fig. 11, Table I)",
+    )
+    return base.with_start(start)
+
+
+def paper_room() -> Scenario:
+    """The 5.5 m x 5.5 m room with three obstacles of radius 0.37 m (Sec. 4.1, Fig. 6)."""
+    return Scenario(
+        name="paper-room",
+        obstacles=(Obstacle(1.4, 4.0), Obstacle(4.1, 3.9), Obstacle(2.7, 1.5)),
+        bounds=(0.0, 5.5, 0.0, 5.5),
+        wall_margin=0.3,
+        min_target_distance=2.0,
+        description="5.5 m x 5.5 m room, three obstacles (r_o 0.37 m), sampled start and target",
+    )
+
+
+def _overlap(name: str, separation: float, description: str) -> Scenario:
+    half = 0.5 * separation
+    return Scenario(
+        name=name,
+        obstacles=(Obstacle(3.0, 2.0 + half), Obstacle(3.0, 2.0 - half)),
+        bounds=(0.0, 6.5, -1.5, 5.5),
+        start=(0.5, 2.1, 0.0),
+        target=(6.0, 2.0),
+        description=description,
+    )
+
+
+def overlap_hysteresis() -> Scenario:
+    """Two obstacles whose hysteresis sets overlap, danger sets apart (Fig. 5b, 16a)."""
+    separation = PAPER_R_H + PAPER_R_D + 0.1
+    return _overlap("overlap-hysteresis", separation, "M_h1 and M_h2 overlap (Fig. 16a)")
+
+
+def overlap_hysteresis_danger() -> Scenario:
+    """One obstacle's hysteresis set overlaps the other's danger set (Fig. 5c, 16b)."""
+    separation = 2 * PAPER_R_D + 0.1
+    return _overlap("overlap-hysteresis-danger", separation, "M_h1 overlaps M_d2 (Fig. 16b)")
+
+
+def overlap_danger() -> Scenario:
+    """Two obstacles whose danger sets overlap (Fig. 5d, 16c)."""
+    separation = 2 * PAPER_R_D - 0.3
+    return _overlap("overlap-danger", separation, "M_d1 and M_d2 overlap (Fig. 16c)")
+
+
+def random_field(
+    n_obstacles: int = 6, size: float = 10.0, radius_range: tuple[float, float] = (0.2, 0.5)
+) -> Scenario:
+    """``n_obstacles`` obstacles sampled per episode clear of the start and the target."""
+    return Scenario(
+        name="random",
+        bounds=(0.0, size, 0.0, size),
+        random_obstacles=n_obstacles,
+        radius_range=radius_range,
+        min_target_distance=0.4 * size,
+        description=f"{n_obstacles} random obstacles in a {size:g} m square, sampled per episode",
+    )
+
+
+SCENARIOS: dict[str, Callable[..., Scenario]] = {
+    "paper-single": paper_single,
+    "paper-room": paper_room,
+    "overlap-hysteresis": overlap_hysteresis,
+    "overlap-hysteresis-danger": overlap_hysteresis_danger,
+    "overlap-danger": overlap_danger,
+    "random": random_field,
+}
+
+
+def list_scenarios() -> dict[str, str]:
+    """Names of the built-in scenarios with a one-line description."""
+    return {name: factory().description for name, factory in SCENARIOS.items()}
+
+
+def make_scenario(name: str | Scenario, **kwargs: Any) -> Scenario:
+    """A built-in scenario by name (keyword arguments go to its factory), or a Scenario as is."""
+    if isinstance(name, Scenario):
+        if kwargs:
+            raise ValueError("make_scenario: keyword arguments only apply to a scenario name")
+        return name
+    if name not in SCENARIOS:
+        raise ValueError(f"scenario={name!r} is invalid: known scenarios are {sorted(SCENARIOS)}")
+    return SCENARIOS[name](**kwargs)
+
+
+def scenario_from_mapping(data: Mapping[str, Any]) -> Scenario:
+    """Inverse of :meth:`Scenario.to_dict`."""
+    data = dict(data)
+    data["obstacles"] = tuple(Obstacle(**ob) for ob in data.get("obstacles", ()))
+    for key in ("bounds", "radius_range"):
+        if key in data:
+            data[key] = tuple(data[key])
+    for key in ("start", "target"):
+        if data.get(key) is not None:
+            data[key] = tuple(data[key])
+    data["named_starts"] = tuple((n, tuple(p)) for n, p in data.get("named_starts", ()))
+    return Scenario(**data)

@@ -1,0 +1,186 @@
+"""The batched SharedControl-v0: N environments stepped by one compiled kernel call."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from shared_env import kernel as K
+from shared_env.batch import KernelState, validate_actions
+from shared_env.config import EnvConfig
+from shared_env.env import (
+    RewardFn,
+    check_filter_guarantees,
+    observation_bounds,
+    resolve_config,
+    resolve_reward,
+)
+from shared_env.filters import SafetyFilter, make_filter
+from shared_env.filters.compiled import CompiledFilter
+from shared_env.scenarios import Scenario, make_scenario
+
+
+def _autoreset_mode(value: AutoresetMode | str) -> AutoresetMode:
+    if isinstance(value, AutoresetMode):
+        return value
+    try:
+        return AutoresetMode(value)
+    except ValueError as error:
+        known = [m.value for m in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)]
+        raise ValueError(f"autoreset_mode={value!r} is invalid: choose from {known}") from error
+
+
+class SharedControlVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`~shared_env.env.SharedControlEnv` in one kernel call.
+
+    Environment i seeded with ``seed + i`` follows exactly the trajectory of a single env reset
+    with that seed (the same episode generator and noise stream), including across autoresets.
+
+    Args:
+        num_envs: number of environments.
+        scenario, filter, config, reward: as for :class:`SharedControlEnv`.
+        render_mode: only None (render single envs to look at episodes).
+        max_episode_steps: overrides ``config.max_steps`` (``make_vec`` passes the spec's).
+        autoreset_mode: gymnasium's ``AutoresetMode`` (or its value): NEXT_STEP (default; the
+            step after an episode ends resets that env and ignores its action) or SAME_STEP (the
+            env resets within the ending step; the last observation and info are in
+            ``info["final_obs"]`` and ``info["final_info"]``, as stable-baselines3 expects).
+            ``gymnasium.make_vec`` rejects ``vector_kwargs`` for a vector entry point, so pass it
+            as a keyword: ``make_vec(id, num_envs=8, vectorization_mode="vector_entry_point",
+            autoreset_mode="SameStep")``.
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        scenario: str | Scenario = "paper-room",
+        filter: str | SafetyFilter = "harmonic",  # noqa: A002 - the documented keyword
+        config: EnvConfig | Mapping[str, Any] | None = None,
+        render_mode: str | None = None,
+        reward: str | RewardFn | None = None,
+        max_episode_steps: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+    ) -> None:
+        if not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs={num_envs!r} is invalid: must be an integer >= 1")
+        if render_mode is not None:
+            raise ValueError(
+                f"render_mode={render_mode!r} is invalid for the vector env: render a single env"
+            )
+        config = resolve_config(config)
+        if max_episode_steps is not None:
+            config = config.replace({"max_steps": int(max_episode_steps)})
+        self.config, self.reward_fn = resolve_reward(config, reward)
+        self.scenario = make_scenario(scenario)
+        self.safety_filter = make_filter(filter, self.config)
+        if isinstance(self.safety_filter, CompiledFilter):
+            self.safety_filter.config = self.config
+        check_filter_guarantees(
+            self.config, self.safety_filter, self.scenario, "SharedControlVectorEnv"
+        )
+        self.num_envs = num_envs
+        self.autoreset_mode = _autoreset_mode(autoreset_mode)
+        self.metadata = {
+            "autoreset_mode": self.autoreset_mode,
+            "render_modes": [],
+            "render_fps": 1.0 / self.config.dt,
+        }
+        self.render_mode = None
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        low, high = observation_bounds(self.config.obstacles_observed)
+        self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.state = KernelState(num_envs, self.config, self.safety_filter, self.scenario)
+        self._seeded = [False] * num_envs
+        self._started = False
+
+    # --- episodes ---------------------------------------------------------------------------
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset all envs, or those in ``options["reset_mask"]``; env i gets seed ``seed + i``.
+
+        Options (applied to every env reset): ``scenario`` (kept for later episodes), ``start``
+        and ``target`` (this episode only), ``reset_mask``.
+        """
+        options = dict(options or {})
+        mask = np.asarray(options.pop("reset_mask", np.ones(self.num_envs, dtype=bool)), dtype=bool)
+        if mask.shape != (self.num_envs,):
+            raise ValueError(
+                f"reset_mask shape {mask.shape} is invalid: expected ({self.num_envs},)"
+            )
+        scenario = make_scenario(options.pop("scenario")) if "scenario" in options else None
+        start = options.pop("start", None)
+        target = options.pop("target", None)
+        if options:
+            raise ValueError(
+                f"reset options {sorted(options)} are invalid: known options are "
+                "'scenario', 'start', 'target', 'reset_mask'"
+            )
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed has {len(seeds)} entries: expected {self.num_envs}")
+        for i in np.flatnonzero(mask):
+            i = int(i)
+            if seeds[i] is not None or not self._seeded[i]:
+                generator, _ = seeding.np_random(seeds[i])
+                self.state.seed(i, generator)
+                self._seeded[i] = True
+            if scenario is not None:
+                self.state.write_spec(i, scenario)
+            self.state.reset(i, start, target)
+        self.state.done[mask] = 0
+        self._started = True
+        return self.state.obs.copy(), self.state.infos()
+
+    def step(
+        self, actions: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        if not self._started:
+            raise RuntimeError("SharedControlVectorEnv: call reset() before step()")
+        actions = validate_actions(actions, self.num_envs)
+        same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
+        state = self.state
+        state.step_all(actions, same_step)
+        done = state.done != 0
+        rows = state.outputs
+        if same_step and done.any():
+            rows = np.where(done[:, None], state.final_outputs, state.outputs)
+        rewards = self._rewards(rows, done if same_step else None)
+        terminated = rows[:, K.O_TERMINATED] != 0.0
+        truncated = rows[:, K.O_TRUNCATED] != 0.0
+        infos = state.infos()
+        if same_step and done.any():
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in np.flatnonzero(done):
+                final_obs[i] = state.final_obs[i].copy()
+            infos["final_obs"] = final_obs
+            infos["_final_obs"] = done
+            infos["final_info"] = state.infos(state.final_outputs, state.final_fstate, done)
+            infos["_final_info"] = done
+        return state.obs.copy(), rewards, terminated, truncated, infos
+
+    def _rewards(self, rows: np.ndarray, final: np.ndarray | None) -> np.ndarray:
+        if self.reward_fn is None:
+            return rows[:, K.O_REWARD].copy()
+        rewards = np.empty(self.num_envs)
+        for i in range(self.num_envs):
+            use_final = final is not None and final[i]
+            info = self.state.info(i, final=use_final)
+            rewards[i] = float(self.reward_fn(info))
+        return rewards
