@@ -188,18 +188,15 @@ def check_guarantees(
     )
 
 
-_WARNED: set[tuple[str, ...]] = set()
-
-
 def enforce_guarantees(report: GuaranteeReport, policy: str, context: str) -> None:
-    """Warn (once per distinct message), raise ConfigError, or stay silent, as ``policy`` says."""
+    """Warn, raise ConfigError, or stay silent, as ``policy`` says.
+
+    Python's warning filters show a given message once per location by default.
+    """
     problems = report.problems()
     if not problems or policy == "ignore":
         return
     message = f"{context}: the paper's guarantees do not hold: " + "; ".join(problems)
     if policy == "raise":
         raise ConfigError(message + " (set config guarantees='warn' or 'ignore' to allow)")
-    key = tuple(problems)
-    if key not in _WARNED:
-        _WARNED.add(key)
-        warnings.warn(message, GuaranteeWarning, stacklevel=3)
+    warnings.warn(message, GuaranteeWarning, stacklevel=3)
