@@ -1,4 +1,4 @@
-"""The plant (Eq. 1 under zero-order hold) and its imperfections, against independent computations."""
+"""The plant (Eq. 1 under zero-order hold) and its imperfections, vs independent computations."""
 
 from __future__ import annotations
 

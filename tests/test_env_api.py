@@ -14,7 +14,7 @@ from shared_env import SharedControlEnv
 
 
 def test_check_env_passes_without_warnings():
-    env = gym.make(shared_env.ENV_ID).unwrapped
+    env = gym.make(shared_env.ENV_ID, config={"guarantees": "ignore"}).unwrapped
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env)

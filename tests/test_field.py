@@ -124,7 +124,7 @@ def test_saddle_lies_on_the_boundary_on_the_singular_line(cx, cy, goal_distance,
 @settings(max_examples=100, deadline=None)
 @given(st.floats(0.6, 5.0), st.floats(-math.pi, math.pi), radius)
 def test_field_never_points_into_the_obstacle(goal_distance, angle, r_o):
-    """On the boundary F . n >= 0: field lines do not enter the obstacle (zero only at the saddle)."""
+    """On the boundary F . n >= 0: field lines never enter the obstacle (0 only at the saddle)."""
     assume(goal_distance > r_o + 0.05)
     cx, cy, gx, gy = 0.0, 0.0, -goal_distance, 0.0
     px, py = r_o * math.cos(angle), r_o * math.sin(angle)
