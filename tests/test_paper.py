@@ -1,0 +1,57 @@
+"""The paper's experiments (Sec. 4): the trends of Table I and the overlap cases of Fig. 16."""
+
+from __future__ import annotations
+
+import warnings
+
+import pytest
+
+from agents import GoalSeeking, Idle, WorstCaseAdversary
+from shared_env import SharedControlEnv, make_scenario
+from shared_env.metrics import episode_summary
+from shared_env.rollout import run_episode
+
+
+def r_m(start: str, **overrides) -> float:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = SharedControlEnv(
+            scenario=make_scenario("paper-single", start=start), config=overrides
+        )
+    summary = episode_summary(run_episode(env, Idle(), seed=0), env.config.dt)
+    assert not summary["collision"]
+    return summary["R_m"]
+
+
+def test_table_1_r_m_grows_with_the_offset_from_the_singular_line():
+    for beta in (0.01, 1.0):
+        z1, z2, z3 = (r_m(z, beta=beta) for z in ("Z1", "Z2", "Z3"))
+        assert z1 < z2 < z3
+
+
+def test_table_1_r_m_grows_with_beta_off_the_singular_line():
+    for start in ("Z2", "Z3"):
+        assert r_m(start, beta=0.01) < r_m(start, beta=0.1) < r_m(start, beta=1.0)
+
+
+def test_on_the_singular_line_the_robot_skims_the_boundary():
+    """Tracking the field from Z1 passes by the saddle: R_m barely above r_o (PAPER_NOTES)."""
+    assert 0.37 < r_m("Z1") < 0.40
+
+
+def test_gamma_hardly_matters():
+    values = [r_m("Z2", gamma=g) for g in (0.01, 0.1, 1.0)]
+    assert max(values) - min(values) < 0.02
+
+
+@pytest.mark.parametrize(
+    "scenario", ["overlap-hysteresis", "overlap-hysteresis-danger", "overlap-danger"]
+)
+@pytest.mark.parametrize("operator", [Idle, GoalSeeking, WorstCaseAdversary])
+def test_overlap_scenarios_have_no_collision(scenario, operator):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = SharedControlEnv(scenario=scenario)
+    summary = episode_summary(run_episode(env, operator(), seed=0), env.config.dt)
+    assert not summary["collision"]
+    assert summary["min_clearance"] > 0.0

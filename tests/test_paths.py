@@ -1,0 +1,84 @@
+"""One trajectory on every path: compiled, pure Python (NUMBA_DISABLE_JIT=1), Python filter."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from shared_env import EnvConfig, SharedControlEnv
+from shared_env.filters import HarmonicFilter
+
+
+class HarmonicFilterProxy:
+    """A plain Python filter (not a CompiledFilter) that calls HarmonicFilter directly."""
+
+    def __init__(self) -> None:
+        self.inner = HarmonicFilter(EnvConfig.from_mapping({"guarantees": "ignore"}))
+
+    def reset(self, scenario, state, rng):
+        self.inner.reset(scenario, state, rng)
+
+    def __call__(self, state, u_h, dt):
+        return self.inner(state, u_h, dt)
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SCRIPT = """
+import json, sys, warnings
+import numpy as np
+warnings.simplefilter("ignore")
+from shared_env import SharedControlEnv
+env = SharedControlEnv(scenario="paper-room", config={"robot": {"position_noise": 0.01}})
+obs, _ = env.reset(seed=5)
+rows = [obs.tolist()]
+actions = np.random.default_rng(2).uniform(-1, 1, (150, 1))
+for a in actions:
+    obs, reward, terminated, truncated, info = env.step(a.astype(np.float32))
+    rows.append(obs.tolist() + [reward, info["k_s"], info["omega"]])
+    if terminated or truncated:
+        break
+print(json.dumps(rows))
+"""
+
+
+def run_script(disable_jit: bool) -> list:
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1" if disable_jit else "0")
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    out = subprocess.run(
+        [sys.executable, "-c", SCRIPT], capture_output=True, text=True, env=env, check=True
+    )
+    return json.loads(out.stdout)
+
+
+def test_pure_python_path_equals_compiled_path():
+    compiled = np.array(run_script(False), dtype=object)
+    python = np.array(run_script(True), dtype=object)
+    assert len(compiled) == len(python) > 10
+    for a, b in zip(compiled, python, strict=True):
+        np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-5, atol=1e-6)
+
+
+def test_python_filter_path_equals_compiled_path():
+    """A filter outside the kernel (the SafetyFilter protocol) reproduces the compiled one."""
+    compiled = SharedControlEnv(scenario="paper-room", config={"guarantees": "ignore"})
+    proxied = SharedControlEnv(
+        scenario="paper-room", filter=HarmonicFilterProxy(), config={"guarantees": "ignore"}
+    )
+    a, _ = compiled.reset(seed=3)
+    b, _ = proxied.reset(seed=3)
+    assert np.array_equal(a, b)
+    actions = np.random.default_rng(0).uniform(-1, 1, (300, 1)).astype(np.float32)
+    for action in actions:
+        ra, rb = compiled.step(action), proxied.step(action)
+        assert np.array_equal(ra[0], rb[0])
+        assert ra[1] == rb[1]
+        for key in ("k_s", "zone", "theta_tilde", "active_obstacle", "omega"):
+            assert ra[4][key] == rb[4][key], key
+        if ra[2] or ra[3]:
+            break

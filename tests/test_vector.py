@@ -1,0 +1,121 @@
+"""The batched env: same trajectories as the single env, gymnasium's autoreset semantics."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import shared_env
+from shared_env import SharedControlEnv, SharedControlVectorEnv
+
+N = 4
+STEPS = 400
+
+
+def vector_rollout(scenario, actions, mode="NextStep", seed=10):
+    vec = gym.make_vec(
+        shared_env.ENV_ID,
+        num_envs=N,
+        vectorization_mode="vector_entry_point",
+        scenario=scenario,
+        autoreset_mode=mode,
+        config={"guarantees": "ignore"},
+    )
+    obs, _ = vec.reset(seed=seed)
+    frames = [obs]
+    results = []
+    for action in actions:
+        result = vec.step(action)
+        frames.append(result[0])
+        results.append(result)
+    return frames, results
+
+
+def single_rollout(scenario, actions, i, seed=10):
+    """Env i of the batch as a single env seeded seed + i, reset after each episode."""
+    env = SharedControlEnv(scenario=scenario, config={"guarantees": "ignore"})
+    obs, _ = env.reset(seed=seed + i)
+    frames, rewards, ends = [obs], [], []
+    needs_reset = False
+    for action in actions:
+        if needs_reset:
+            obs, _ = env.reset()
+            reward, ended = 0.0, False
+        else:
+            obs, reward, terminated, truncated, _ = env.step(action[i])
+            ended = terminated or truncated
+        needs_reset = ended
+        frames.append(obs)
+        rewards.append(reward)
+        ends.append(ended)
+    return frames, rewards, ends
+
+
+@pytest.mark.parametrize("scenario", ["paper-room", "random"])
+def test_env_i_equals_single_env_seeded_seed_plus_i(scenario):
+    actions = np.random.default_rng(0).uniform(-1, 1, (STEPS, N, 1)).astype(np.float32)
+    frames, results = vector_rollout(scenario, actions)
+    ended_somewhere = False
+    for i in range(N):
+        single_frames, rewards, ends = single_rollout(scenario, actions, i)
+        for t in range(STEPS + 1):
+            assert np.array_equal(frames[t][i], single_frames[t]), (i, t)
+        for t in range(STEPS):
+            assert results[t][1][i] == rewards[t]
+            assert bool(results[t][2][i] or results[t][3][i]) == ends[t]
+        ended_somewhere |= any(ends)
+    assert ended_somewhere, "the rollout should cover at least one autoreset"
+
+
+def test_same_step_autoreset_hands_over_the_final_observation():
+    actions = np.zeros((STEPS, N, 1), dtype=np.float32)
+    next_frames, next_results = vector_rollout("paper-room", actions, "NextStep")
+    same_frames, same_results = vector_rollout("paper-room", actions, "SameStep")
+    # Until the first episode end both modes agree exactly.
+    first_end = min(t for t, r in enumerate(next_results) if (r[2] | r[3]).any())
+    for t in range(first_end + 1):
+        assert np.array_equal(next_frames[t], same_frames[t])
+    info = same_results[first_end][4]
+    done = same_results[first_end][2] | same_results[first_end][3]
+    assert np.array_equal(info["_final_obs"], done)
+    for i in np.flatnonzero(done):
+        # The final observation is the one NEXT_STEP returned; the returned one is a fresh episode.
+        assert np.array_equal(info["final_obs"][i], next_frames[first_end + 1][i])
+        assert info["final_info"]["_collision"][i] or info["final_info"]["_out_of_bounds"][i]
+        assert same_frames[first_end + 1][i][4] == pytest.approx(0.3)
+        assert info["t"][i] == 0.0
+
+
+def test_next_step_ignores_the_action_of_a_resetting_env():
+    vec = SharedControlVectorEnv(num_envs=2, scenario="paper-room", config={"guarantees": "ignore"})
+    vec.reset(seed=0)
+    straight = np.zeros((2, 1), dtype=np.float32)
+    for _ in range(2000):
+        _, _, terminated, truncated, _ = vec.step(straight)
+        if (terminated | truncated).any():
+            break
+    done = terminated | truncated
+    obs, rewards, terminated, truncated, info = vec.step(straight)
+    assert np.all(rewards[done] == 0.0) and not terminated[done].any() and not truncated[done].any()
+    assert np.all(info["t"][done] == 0.0)
+
+
+def test_vector_env_rejects_bad_actions():
+    vec = SharedControlVectorEnv(num_envs=3, config={"guarantees": "ignore"})
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match="actions shape"):
+        vec.step(np.zeros((2, 1)))
+    bad = np.zeros((3, 1))
+    bad[1] = np.nan
+    with pytest.raises(ValueError, match=r"actions\[1\]"):
+        vec.step(bad)
+
+
+def test_vector_infos_follow_gymnasium_format():
+    vec = SharedControlVectorEnv(num_envs=3, config={"guarantees": "ignore"})
+    vec.reset(seed=0)
+    *_, info = vec.step(np.zeros((3, 1)))
+    for key in ("u_h", "k_s", "zone", "active_obstacle", "goal_point", "clearance", "collision"):
+        assert len(info[key]) == 3 and info["_" + key].all()
+    assert set(info["zone"]) <= {"safe", "hysteresis", "danger"}
