@@ -258,16 +258,17 @@ class KernelState:
             self.obs,
         )
 
-    def step_all(self, actions: np.ndarray, same_step: bool) -> None:
+    def step_all(self, actions: np.ndarray, same_step: bool, parallel: bool = False) -> None:
         """One control period of every env with autoreset (see :func:`kernel.step_batch`).
 
         On return ``self.done[i]`` says whether env i ended this step; with ``same_step`` its
         last observation, outputs and state are in ``final_obs``, ``final_outputs`` and
-        ``final_fstate`` and it has been reset.
+        ``final_fstate`` and it has been reset. ``parallel`` spreads the envs over numba's threads.
         """
         mode = K.AUTORESET_SAME_STEP if same_step else K.AUTORESET_NEXT_STEP
         if self.compiled:
-            K.step_batch(
+            step = K.step_batch if parallel else K.step_batch_serial
+            step(
                 actions,
                 mode,
                 self.done,

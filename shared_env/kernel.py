@@ -795,8 +795,7 @@ def copy_row(destination, source) -> None:
         destination[k] = source[k]
 
 
-@jit_parallel
-def step_batch(
+def _step_batch(
     actions,
     mode: int,
     done,
@@ -856,6 +855,13 @@ def step_batch(
             status[i] = reset_episode(
                 i, spec, fixed, fstate, istate, obstacles, scratch, rng, outputs, params, obs
             )
+
+
+#: The batch step, parallel over envs (numba threads) and serial (numba treats prange as range).
+#: The serial one avoids thread start-up for small batches and when other processes hold the
+#: cores, where waiting for a descheduled worker thread costs more than the work.
+step_batch = jit_parallel(_step_batch)
+step_batch_serial = jit(_step_batch)
 
 
 def allocate(

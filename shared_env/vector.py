@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numba
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
@@ -24,6 +25,9 @@ from shared_env.env import (
 from shared_env.filters import SafetyFilter, make_filter
 from shared_env.filters.compiled import CompiledFilter
 from shared_env.scenarios import Scenario, make_scenario
+
+#: Batch size from which the default is to step envs on several threads.
+PARALLEL_MIN_ENVS = 256
 
 
 def _autoreset_mode(value: AutoresetMode | str) -> AutoresetMode:
@@ -54,6 +58,8 @@ class SharedControlVectorEnv(VectorEnv):
             ``gymnasium.make_vec`` rejects ``vector_kwargs`` for a vector entry point, so pass it
             as a keyword: ``make_vec(id, num_envs=8, vectorization_mode="vector_entry_point",
             autoreset_mode="SameStep")``.
+        parallel: step the envs on numba's threads (``NUMBA_NUM_THREADS``). None (default) does so
+            from PARALLEL_MIN_ENVS envs on, where it pays; results are identical either way.
     """
 
     def __init__(
@@ -66,6 +72,7 @@ class SharedControlVectorEnv(VectorEnv):
         reward: str | RewardFn | None = None,
         max_episode_steps: int | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        parallel: bool | None = None,
     ) -> None:
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs={num_envs!r} is invalid: must be an integer >= 1")
@@ -98,6 +105,11 @@ class SharedControlVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.state = KernelState(num_envs, self.config, self.safety_filter, self.scenario)
+        self.parallel = (
+            num_envs >= PARALLEL_MIN_ENVS and numba.get_num_threads() > 1
+            if parallel is None
+            else bool(parallel)
+        )
         self._seeded = [False] * num_envs
         self._started = False
 
@@ -156,7 +168,7 @@ class SharedControlVectorEnv(VectorEnv):
         actions = validate_actions(actions, self.num_envs)
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         state = self.state
-        state.step_all(actions, same_step)
+        state.step_all(actions, same_step, self.parallel)
         done = state.done != 0
         rows = state.outputs
         if same_step and done.any():
