@@ -158,6 +158,15 @@ class ControllerConfig:
             _require(value >= 0, f"controller.{name}", value, "must be >= 0")
 
 
+#: Named robot profiles: ``config={"robot": "irobot-create"}`` (or ``{"robot": {"profile": ...}}``
+#: with further overrides) starts from one of these instead of the ideal point robot.
+#: iRobot Create: wheel speeds up to 0.5 m/s on a 0.26 m track, so keeping v = 0.3 m/s leaves
+#: |omega| <= 2 (0.5 - 0.3) / 0.26 = 1.54 rad/s; body radius 0.17 m (PAPER_NOTES, Sec. 4.1).
+ROBOT_PROFILES: dict[str, dict[str, float]] = {
+    "ideal": {},
+    "irobot-create": {"v": 0.3, "v_max": 0.5, "omega_max": 1.54, "radius": 0.17},
+}
+
 RewardKind = Literal["operator", "adversary"]
 
 
@@ -332,13 +341,38 @@ def _coerce(path: str, current: Any, value: Any) -> Any:
     return value
 
 
+def _expand_profile(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Replace ``robot: "<profile>"`` or ``robot.profile`` by the profile, then the overrides."""
+    overrides = dict(overrides)
+    robot = overrides.get("robot")
+    profile = None
+    if isinstance(robot, str):
+        profile, robot = robot, {}
+    elif isinstance(robot, Mapping) and "profile" in robot:
+        robot = dict(robot)
+        profile = robot.pop("profile")
+    if "robot.profile" in overrides:
+        profile = overrides.pop("robot.profile")
+    if profile is None:
+        return overrides
+    if profile not in ROBOT_PROFILES:
+        raise ConfigError(
+            f"robot profile {profile!r} is invalid: known profiles are {sorted(ROBOT_PROFILES)}"
+        )
+    overrides["robot"] = {**ROBOT_PROFILES[profile], **(robot or {})}
+    return overrides
+
+
 def apply_overrides(config: EnvConfig, overrides: Mapping[str, Any]) -> EnvConfig:
-    """Apply nested, dotted or leaf-name overrides; unknown keys raise ConfigError."""
+    """Apply nested, dotted or leaf-name overrides; unknown keys raise ConfigError.
+
+    A robot profile (:data:`ROBOT_PROFILES`) is applied first, then the other overrides.
+    """
     if is_dataclass(overrides) and isinstance(overrides, EnvConfig):
         return overrides
     grouped: dict[str, dict[str, Any]] = {}
     top: dict[str, Any] = {}
-    for key, value in _flatten(overrides).items():
+    for key, value in _flatten(_expand_profile(overrides)).items():
         path = key if "." in key else LEAF_PATHS.get(key, key)
         parts = path.split(".")
         valid = path in LEAF_PATHS.values()

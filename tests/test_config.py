@@ -136,3 +136,12 @@ def test_reset_options_are_validated():
     # The override is for one episode only.
     env.reset()
     assert env.episode.start != (2.7, 3.0, 0.5)
+
+
+def test_robot_profile_for_an_irobot_create():
+    config = EnvConfig.from_mapping({"robot": "irobot-create"})
+    assert config.robot.omega_max == pytest.approx(1.54) and config.robot.radius == 0.17
+    tuned = EnvConfig.from_mapping({"robot": {"profile": "irobot-create", "omega_max": 2.0}})
+    assert tuned.robot.omega_max == 2.0 and tuned.robot.radius == 0.17
+    with pytest.raises(ConfigError, match="robot profile 'roomba'"):
+        EnvConfig.from_mapping({"robot": "roomba"})
