@@ -115,6 +115,8 @@ class ControllerConfig:
         history: number m of stored positions used for the goal point.
         goal_degree: degree of the extrapolating polynomial (1 to 3).
         goal_horizon: how far ahead (s) the polynomial is evaluated.
+        goal_clearance: the goal lies at least this far (m) outside every hysteresis disc, so
+            the robot does not reach the field's sink while the field is on (Sec. 3.3).
         singular_perturbation: turn rate (rad/s) added near the singular line; 0 disables it.
         singular_band: half-width (m) of the band around the singular line where it acts.
     """
@@ -128,6 +130,7 @@ class ControllerConfig:
     history: int = 10
     goal_degree: int = 1
     goal_horizon: float = 6.0
+    goal_clearance: float = 0.5
     singular_perturbation: float = 0.05
     singular_band: float = 0.02
 
@@ -152,7 +155,7 @@ class ControllerConfig:
             self.goal_degree,
             "must be 1, 2 or 3",
         )
-        for name in ("singular_perturbation", "singular_band"):
+        for name in ("singular_perturbation", "singular_band", "goal_clearance"):
             value = getattr(self, name)
             _finite(f"controller.{name}", value)
             _require(value >= 0, f"controller.{name}", value, "must be >= 0")

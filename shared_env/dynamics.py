@@ -46,6 +46,26 @@ def arc_step(x: float, y: float, theta: float, v: float, omega: float, dt: float
 
 
 @jit
+def arc_step_rotated(
+    x: float, y: float, theta: float, cos_t: float, sin_t: float, v: float, omega: float, dt: float
+):
+    """:func:`arc_step` given cos/sin of the heading; also returns cos/sin of the new heading.
+
+    The same chord formula, with the half-turn applied by rotation (two trigonometric calls
+    instead of five per step): returns ``(x, y, theta, cos(theta), sin(theta))`` after dt.
+    """
+    half_turn = 0.5 * omega * dt
+    cos_a = math.cos(half_turn)
+    sin_a = math.sin(half_turn)
+    chord = v * dt * (sin_a / half_turn if abs(half_turn) >= 1e-4 else sinc(half_turn))
+    cos_mid = cos_t * cos_a - sin_t * sin_a
+    sin_mid = sin_t * cos_a + cos_t * sin_a
+    cos_new = cos_mid * cos_a - sin_mid * sin_a
+    sin_new = sin_mid * cos_a + cos_mid * sin_a
+    return x + chord * cos_mid, y + chord * sin_mid, theta + omega * dt, cos_new, sin_new
+
+
+@jit
 def _segment_distance(px: float, py: float, qx: float, qy: float, cx: float, cy: float) -> float:
     """Distance from c to the segment p-q."""
     dx = qx - px

@@ -137,7 +137,13 @@ def desired_heading(px: float, py: float, gx: float, gy: float, cx: float, cy: f
 @jit
 def heading_rate(dtheta_dx: float, dtheta_dy: float, v: float, theta: float) -> float:
     """theta_d_dot = grad theta_d . p_dot with p_dot = v (cos theta, sin theta)   (Eq. 8)."""
-    return v * (dtheta_dx * math.cos(theta) + dtheta_dy * math.sin(theta))
+    return heading_rate_cs(dtheta_dx, dtheta_dy, v, math.cos(theta), math.sin(theta))
+
+
+@jit
+def heading_rate_cs(dtheta_dx: float, dtheta_dy: float, v: float, cos_t: float, sin_t: float):
+    """:func:`heading_rate` given cos and sin of the heading (Eq. 8)."""
+    return v * (dtheta_dx * cos_t + dtheta_dy * sin_t)
 
 
 @jit

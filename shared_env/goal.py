@@ -11,6 +11,11 @@ The paper requires the goal point to lie in the safe set M_s (outside every hyst
 it outward along that ray past every hysteresis disc that contains it. Because the ray leaves each
 disc once and never re-enters it, the search ends after at most one exit per obstacle.
 
+The paper asks only for g in M_s. A goal on the boundary of M_h is where a robot tracking the
+field leaves M_h, so it would arrive at the sink while the field is still on, and theta_d_dot
+grows like v/|p - g| there (Eq. 8). The goal is therefore kept ``clearance`` (config
+``controller.goal_clearance``, 0.5 m by default) outside every hysteresis disc.
+
 Fallback: with fewer than two stored positions, or an extrapolated point that coincides with the
 robot, the goal is placed ``v * horizon`` ahead along the current heading.
 """
@@ -117,8 +122,11 @@ def extrapolate(history, count: int, head: int, degree: int, horizon: float, wor
 
 
 @jit
-def push_into_safe_set(px: float, py: float, gx: float, gy: float, obstacles, n_obstacles: int):
-    """Move g outward along the ray from p through g until it lies outside every r_h disc."""
+def push_into_safe_set(
+    px: float, py: float, gx: float, gy: float, obstacles, n_obstacles: int, clearance: float
+):
+    """Move g outward along the ray from p through g until it lies ``clearance`` outside every
+    r_h disc (d >= r_h + clearance; with clearance 0, just inside M_s)."""
     dx = gx - px
     dy = gy - py
     s = math.hypot(dx, dy)
@@ -130,15 +138,15 @@ def push_into_safe_set(px: float, py: float, gx: float, gy: float, obstacles, n_
         for j in range(n_obstacles):
             cx = obstacles[j, OB_X]
             cy = obstacles[j, OB_Y]
-            r_h = obstacles[j, OB_RH]
+            radius = obstacles[j, OB_RH] + clearance
             qx = px + s * ux - cx
             qy = py + s * uy - cy
-            if qx * qx + qy * qy < r_h * r_h:
-                # Larger root of |p + s u - c| = r_h: where the ray leaves this disc.
+            if qx * qx + qy * qy < radius * radius:
+                # Larger root of |p + s u - c| = radius: where the ray leaves this disc.
                 bx = px - cx
                 by = py - cy
                 half_b = bx * ux + by * uy
-                disc = half_b * half_b - (bx * bx + by * by - r_h * r_h)
+                disc = half_b * half_b - (bx * bx + by * by - radius * radius)
                 s = -half_b + math.sqrt(max(disc, 0.0)) + GOAL_MARGIN
                 moved = True
     return px + s * ux, py + s * uy
@@ -158,14 +166,16 @@ def goal_point(
     obstacles,
     n_obstacles: int,
     work,
+    clearance: float,
 ):
     """The goal point of Sec. 3.3: extrapolated from the stored positions and kept in M_s.
 
-    ``work`` is the workspace of :func:`extrapolate`.
+    ``work`` is the workspace of :func:`extrapolate`; the goal ends at least ``clearance``
+    outside every hysteresis disc (see the module docstring).
     """
     gx, gy, ok = extrapolate(history, count, head, degree, horizon, work)
     reach = max(v * horizon, 1e-3)
     if not ok or math.hypot(gx - px, gy - py) < 1e-3 * reach:
         gx = px + reach * math.cos(theta)
         gy = py + reach * math.sin(theta)
-    return push_into_safe_set(px, py, gx, gy, obstacles, n_obstacles)
+    return push_into_safe_set(px, py, gx, gy, obstacles, n_obstacles, clearance)

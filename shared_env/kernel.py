@@ -38,14 +38,14 @@ from shared_env.control import is_adversarial, shared_command
 from shared_env.dynamics import (
     actuator_lag,
     arc_min_distance,
-    arc_step,
+    arc_step_rotated,
     next_normal,
     next_uniform,
     saturate,
 )
 from shared_env.field import (
     heading_from_field,
-    heading_rate,
+    heading_rate_cs,
     obstacle_charge,
     sink_terms,
     source_terms,
@@ -89,7 +89,8 @@ P_W_TIME = 31
 P_W_INTERVENTION = 32
 P_W_CLOSING = 33
 P_K_OBS = 34
-N_PARAMS = 35
+P_GOAL_CLEARANCE = 35
+N_PARAMS = 36
 
 #: Filter codes (``P_FILTER``). EXTERNAL means a Python filter supplied omega.
 FILTER_NONE = 0
@@ -128,7 +129,9 @@ S_PREV_CLEARANCE = 17
 S_MEAS_X = 18
 S_MEAS_Y = 19
 S_MEAS_THETA = 20
-N_FSTATE = 21
+S_COS = 21
+S_SIN = 22
+N_FSTATE = 23
 
 # --- integer state ------------------------------------------------------------------------------
 I_ACTIVE = 0
@@ -249,9 +252,8 @@ def write_observation(i: int, fstate, istate, obstacles, scratch, outputs, param
     """Observation row i from the true pose (see the index table of SharedControlEnv)."""
     x = fstate[i, S_X]
     y = fstate[i, S_Y]
-    theta = fstate[i, S_THETA]
-    cos_t = math.cos(theta)
-    sin_t = math.sin(theta)
+    cos_t = fstate[i, S_COS]
+    sin_t = fstate[i, S_SIN]
     row = obs[i]
     row[0] = min(OBS_LIMIT, max(-OBS_LIMIT, x))
     row[1] = min(OBS_LIMIT, max(-OBS_LIMIT, y))
@@ -429,6 +431,8 @@ def reset_env(i: int, fstate, istate, obstacles, scratch, outputs, params, obs) 
     fstate[i, S_MEAS_X] = fstate[i, S_X]
     fstate[i, S_MEAS_Y] = fstate[i, S_Y]
     fstate[i, S_MEAS_THETA] = fstate[i, S_THETA]
+    fstate[i, S_COS] = math.cos(fstate[i, S_THETA])
+    fstate[i, S_SIN] = math.sin(fstate[i, S_THETA])
     istate[i, I_ACTIVE] = -1
     istate[i, I_STEP] = 0
     istate[i, I_HIST_COUNT] = 0
@@ -515,8 +519,11 @@ def allocation_weight(k_s_paper: float, zone: int, params) -> float:
 
 
 @jit
-def field_heading(px, py, theta, v, gx, gy, obstacles, n_obstacles, active, superpose):
-    """theta_d and theta_d_dot at p for the active obstacle's field, or all fields superposed."""
+def field_heading(px, py, cos_t, sin_t, v, gx, gy, obstacles, n_obstacles, active, superpose):
+    """theta_d and theta_d_dot at p for the active obstacle's field, or all fields superposed.
+
+    ``cos_t``, ``sin_t``: cosine and sine of the measured heading (for Eq. 8).
+    """
     fx, fy, jxx, jxy, jyy = sink_terms(px, py, gx, gy)
     for j in range(n_obstacles):
         if j == active or superpose:
@@ -530,7 +537,7 @@ def field_heading(px, py, theta, v, gx, gy, obstacles, n_obstacles, active, supe
             jxy += sxy
             jyy += syy
     theta_d, dtheta_dx, dtheta_dy = heading_from_field(fx, fy, jxx, jxy, jyy)
-    return theta_d, heading_rate(dtheta_dx, dtheta_dy, v, theta)
+    return theta_d, heading_rate_cs(dtheta_dx, dtheta_dy, v, cos_t, sin_t)
 
 
 @jit
@@ -604,6 +611,7 @@ def builtin_filter(
             obstacles[i],
             n,
             work[i],
+            params[P_GOAL_CLEARANCE],
         )
         fstate[i, S_GOAL_X] = gx
         fstate[i, S_GOAL_Y] = gy
@@ -625,8 +633,10 @@ def builtin_filter(
         return u_h
     gx = fstate[i, S_GOAL_X]
     gy = fstate[i, S_GOAL_Y]
+    cos_t = math.cos(theta)
+    sin_t = math.sin(theta)
     theta_d, theta_d_dot = field_heading(
-        px, py, theta, v, gx, gy, obstacles[i], n, active, params[P_SUPERPOSE] > 0.0
+        px, py, cos_t, sin_t, v, gx, gy, obstacles[i], n, active, params[P_SUPERPOSE] > 0.0
     )
     omega, u_a, theta_tilde = shared_command(
         theta, theta_d, theta_d_dot, u_h, k_s, params[P_K_A1], params[P_K_A2], params[P_ALPHA]
@@ -672,7 +682,9 @@ def advance(i, u_h, omega_command, fstate, istate, obstacles, scratch, rng, outp
     x0 = fstate[i, S_X]
     y0 = fstate[i, S_Y]
     theta0 = fstate[i, S_THETA]
-    x, y, theta = arc_step(x0, y0, theta0, v, omega, dt)
+    x, y, theta, cos_t, sin_t = arc_step_rotated(
+        x0, y0, theta0, fstate[i, S_COS], fstate[i, S_SIN], v, omega, dt
+    )
     theta = wrap_angle(theta)
     n = istate[i, I_N_OBSTACLES]
     reach = 2.0 * v * dt
@@ -696,6 +708,8 @@ def advance(i, u_h, omega_command, fstate, istate, obstacles, scratch, rng, outp
     fstate[i, S_X] = x
     fstate[i, S_Y] = y
     fstate[i, S_THETA] = theta
+    fstate[i, S_COS] = cos_t
+    fstate[i, S_SIN] = sin_t
     fstate[i, S_OMEGA] = omega
     fstate[i, S_V] = v
     t = fstate[i, S_T] + dt
@@ -915,6 +929,7 @@ def make_params(config, compiled_filter=None) -> np.ndarray:
     p[P_HORIZON] = ctrl.goal_horizon
     p[P_PERTURBATION] = ctrl.singular_perturbation
     p[P_BAND] = ctrl.singular_band
+    p[P_GOAL_CLEARANCE] = ctrl.goal_clearance
     p[P_TARGET_RADIUS] = config.target_radius
     p[P_MAX_STEPS] = config.max_steps
     p[P_HYSTERESIS] = 1.0

@@ -12,6 +12,7 @@ from shared_env.dynamics import (
     actuator_lag,
     arc_min_distance,
     arc_step,
+    arc_step_rotated,
     next_normal,
     next_uniform,
     saturate,
@@ -108,3 +109,14 @@ def test_noise_streams_are_reproducible_and_standard():
     assert abs(uniforms.mean() - 0.5) < 0.01
     normals = np.array([next_normal(state, 0) for _ in range(20000)])
     assert abs(normals.mean()) < 0.03 and abs(normals.std() - 1.0) < 0.03
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-5, 5), st.floats(-5, 5), angles, speeds, st.floats(-50.0, 50.0), periods)
+def test_rotated_arc_step_equals_arc_step(x, y, theta, v, omega, dt):
+    reference = arc_step(x, y, theta, v, omega, dt)
+    rotated = arc_step_rotated(x, y, theta, math.cos(theta), math.sin(theta), v, omega, dt)
+    for a, b in zip(reference, rotated[:3], strict=True):
+        assert abs(a - b) <= 1e-12 * (1 + abs(a))
+    assert abs(rotated[3] - math.cos(reference[2])) < 1e-12
+    assert abs(rotated[4] - math.sin(reference[2])) < 1e-12

@@ -59,14 +59,16 @@ def test_straight_motion_puts_the_goal_ahead_on_the_line():
     points = [(0.3 * k * 0.05, 0.0, k * 0.05) for k in range(10)]
     history, n, head = ring(points, 10)
     obstacles = np.zeros((1, 5))
-    gx, gy = goal_point(0.135, 0.0, 0.0, 0.3, history, n, head, 1, 6.0, obstacles, 0, work())
+    gx, gy = goal_point(0.135, 0.0, 0.0, 0.3, history, n, head, 1, 6.0, obstacles, 0, work(), 0.5)
     assert math.isclose(gx, 0.135 + 0.3 * 6.0, rel_tol=1e-9) and abs(gy) < 1e-9
 
 
 def test_fallback_uses_the_heading():
     history, n, head = ring([(1.0, 1.0, 0.0)], 10)
     obstacles = np.zeros((1, 5))
-    gx, gy = goal_point(1.0, 1.0, math.pi / 2, 0.3, history, n, head, 1, 5.0, obstacles, 0, work())
+    gx, gy = goal_point(
+        1.0, 1.0, math.pi / 2, 0.3, history, n, head, 1, 5.0, obstacles, 0, work(), 0.5
+    )
     assert math.isclose(gx, 1.0, abs_tol=1e-12) and math.isclose(gy, 2.5)
 
 
@@ -80,9 +82,10 @@ def test_fallback_uses_the_heading():
         max_size=6,
     ),
     st.floats(0.5, 8.0),
+    st.floats(0.0, 1.0),
 )
-def test_goal_point_always_lies_in_the_safe_set(heading, v, discs, horizon):
-    """Whatever the obstacles, the goal ends outside every hysteresis disc (d >= r_h)."""
+def test_goal_point_always_lies_in_the_safe_set(heading, v, discs, horizon, clearance):
+    """Whatever the obstacles, the goal ends outside every hysteresis disc, d >= r_h + clearance."""
     obstacles = np.array([[x, y, r, r + 0.5, r + 0.7] for x, y, r in discs])
     points = [
         (v * k * 0.05 * math.cos(heading), v * k * 0.05 * math.sin(heading), k * 0.05)
@@ -91,10 +94,22 @@ def test_goal_point_always_lies_in_the_safe_set(heading, v, discs, horizon):
     history, n, head = ring(points, 10)
     px, py, _ = points[-1]
     gx, gy = goal_point(
-        px, py, heading, v, history, n, head, 1, horizon, obstacles, len(obstacles), work()
+        px,
+        py,
+        heading,
+        v,
+        history,
+        n,
+        head,
+        1,
+        horizon,
+        obstacles,
+        len(obstacles),
+        work(),
+        clearance,
     )
     for x, y, _, _, r_h in obstacles:
-        assert math.hypot(gx - x, gy - y) >= r_h
+        assert math.hypot(gx - x, gy - y) >= r_h + clearance
     # The goal keeps the operator's direction of travel, as seen from the robot.
     direction = math.atan2(gy - py, gx - px)
     assert abs(math.remainder(direction - heading, 2 * math.pi)) < 1e-6

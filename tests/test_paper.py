@@ -55,3 +55,17 @@ def test_overlap_scenarios_have_no_collision(scenario, operator):
     summary = episode_summary(run_episode(env, operator(), seed=0), env.config.dt)
     assert not summary["collision"]
     assert summary["min_clearance"] > 0.0
+
+
+def test_the_robot_never_reaches_the_sink_while_the_field_is_on():
+    """With the goal point kept outside M_h the commanded rate stays bounded (Sec. 3.3, Eq. 8).
+
+    On the M_h boundary the goal is where a field-tracking robot leaves M_h: it would arrive at
+    the sink with the field still on, where theta_d_dot ~ v/|p - g| (seed 0 reached 2000 rad/s).
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = SharedControlEnv(scenario="paper-room")
+    for seed in range(5):
+        trajectory = run_episode(env, WorstCaseAdversary(), seed=seed)
+        assert max(abs(w) for w in trajectory.column("omega")) < 20.0

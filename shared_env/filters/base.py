@@ -40,8 +40,8 @@ class FilterStep:
         zone: "safe", "hysteresis" or "danger".
         active_obstacle: index of the obstacle the filter acts on, -1 if none.
         goal_point: (x, y) of the field's sink, NaN when none is set.
-        theta_d: desired heading (rad), NaN when no field is active.
-        theta_tilde: heading error theta - theta_d (rad), NaN when no field is active.
+        theta_d: desired heading (rad); reported as 0 when no field is active.
+        theta_tilde: heading error theta - theta_d (rad); reported as 0 when no field is active.
         adversarial: sgn(u_h) == sgn(theta_tilde) != 0.
         feasible: the filter found a command meeting its own constraints.
         fallback: the command came from the filter's fallback rule.
