@@ -1,0 +1,234 @@
+"""Recorded sessions: everything needed to play an episode back exactly, and the playback.
+
+A :class:`Session` holds the scenario, the filter's name, the full configuration, the seed and
+every step of an episode (the recorded info values, the pose reached and the action sent, see
+:data:`shared_env.rollout.RECORDED_KEYS`), plus free-form metadata. It is saved as one JSON file
+(floats written with ``repr``, so they read back bit for bit) with a CSV of the steps next to it.
+
+Because the env is deterministic (same seed, same actions, same trajectory), :func:`replay`
+rebuilds the env, resets it with the recorded seed, sends the recorded actions and checks that
+every step lands on the recorded pose.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from shared_env.config import EnvConfig
+from shared_env.env import SharedControlEnv
+from shared_env.filters import FILTERS
+from shared_env.io import write_csv, write_json
+from shared_env.rollout import Trajectory, run_episode
+from shared_env.scenarios import Scenario, scenario_from_mapping
+
+#: Identifies the file layout.
+SESSION_FORMAT = "shared_env.session/1"
+
+
+@dataclass
+class Session:
+    """One recorded episode and how to reproduce it.
+
+    Attributes:
+        scenario: :meth:`Scenario.to_dict` of the scenario.
+        filter: name of a built-in filter (see :func:`shared_env.list_filters`).
+        config: :meth:`EnvConfig.to_dict` of the configuration.
+        seed: the seed the episode was reset with.
+        steps: one dict per step (recorded info values, x, y, theta, action, reward, ...).
+        meta: where the session came from (free-form).
+    """
+
+    scenario: dict[str, Any]
+    filter: str
+    config: dict[str, Any]
+    seed: int
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.filter not in FILTERS:
+            raise ValueError(
+                f"filter={self.filter!r} is invalid for a session: use a built-in filter name "
+                f"from {sorted(FILTERS)}"
+            )
+        if not isinstance(self.seed, int):
+            raise ValueError(f"seed={self.seed!r} is invalid: must be an integer")
+        for k, row in enumerate(self.steps):
+            action = row.get("action")
+            if not isinstance(action, (int, float)) or not math.isfinite(action):
+                raise ValueError(f"steps[{k}].action={action!r} is invalid: must be finite")
+
+    @classmethod
+    def from_trajectory(
+        cls,
+        trajectory: Trajectory,
+        env: SharedControlEnv,
+        filter_name: str,
+        seed: int,
+        meta: dict[str, Any] | None = None,
+    ) -> Session:
+        """The session of an episode recorded in ``env`` (reset with ``seed``)."""
+        base = env.unwrapped
+        return cls(
+            scenario=base.scenario.to_dict(),
+            filter=filter_name,
+            config=base.config.to_dict(),
+            seed=int(seed),
+            steps=[dict(row) for row in trajectory.records],
+            meta=dict(meta or {}),
+        )
+
+    # --- files ------------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": SESSION_FORMAT,
+            "scenario": self.scenario,
+            "filter": self.filter,
+            "config": self.config,
+            "seed": self.seed,
+            "meta": self.meta,
+            "steps": self.steps,
+        }
+
+    def save(self, path: str | Path) -> list[Path]:
+        """Write ``path`` (JSON) and the steps as CSV next to it; returns both paths."""
+        path = Path(path)
+        if path.suffix.lower() != ".json":
+            raise ValueError(f"session path={str(path)!r} is invalid: use a .json file")
+        written = [write_json(path, self.to_dict())]
+        if self.steps:
+            written.append(write_csv(path.with_suffix(".csv"), self.steps))
+        return written
+
+    @classmethod
+    def load(cls, path: str | Path) -> Session:
+        """Read a session written by :meth:`save`; ValueError naming what is wrong."""
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+        except json.JSONDecodeError as error:
+            raise ValueError(f"session file {str(path)!r} is invalid JSON: {error}") from error
+        if not isinstance(data, dict) or data.get("format") != SESSION_FORMAT:
+            found = data.get("format") if isinstance(data, dict) else type(data).__name__
+            raise ValueError(
+                f"session file {str(path)!r}: format={found!r} is invalid: "
+                f"expected {SESSION_FORMAT!r}"
+            )
+        missing = [k for k in ("scenario", "filter", "config", "seed", "steps") if k not in data]
+        if missing:
+            raise ValueError(f"session file {str(path)!r} is invalid: missing {missing}")
+        return cls(
+            scenario=data["scenario"],
+            filter=data["filter"],
+            config=data["config"],
+            seed=data["seed"],
+            steps=data["steps"],
+            meta=data.get("meta", {}),
+        )
+
+    # --- playback ---------------------------------------------------------------------------
+    @property
+    def actions(self) -> np.ndarray:
+        """The recorded actions, shape (steps,)."""
+        return np.asarray([row["action"] for row in self.steps], dtype=np.float64)
+
+    def make_scenario(self) -> Scenario:
+        return scenario_from_mapping(self.scenario)
+
+    def make_config(self) -> EnvConfig:
+        return EnvConfig.from_mapping(self.config)
+
+    def make_env(self, render_mode: str | None = None) -> SharedControlEnv:
+        """A fresh env with the session's scenario, filter and configuration."""
+        return SharedControlEnv(
+            scenario=self.make_scenario(),
+            filter=self.filter,
+            config=self.make_config(),
+            render_mode=render_mode,
+        )
+
+
+class ActionReplay:
+    """Plays back a fixed sequence of actions, one per call (a driver for :func:`run_episode`)."""
+
+    def __init__(self, actions: np.ndarray) -> None:
+        self.actions = np.asarray(actions, dtype=np.float64).reshape(-1)
+        self.index = 0
+
+    def reset(self, seed: int | None = None) -> None:
+        self.index = 0
+
+    def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
+        if self.index >= self.actions.size:
+            raise ValueError(f"replay ran past the {self.actions.size} recorded actions")
+        action = np.array([self.actions[self.index]], dtype=np.float32)
+        self.index += 1
+        return action
+
+
+@dataclass
+class ReplayResult:
+    """The replayed episode and how it compares with the recording.
+
+    Attributes:
+        trajectory: the replayed episode.
+        matches: True when the replay has as many steps and lands on every recorded pose
+            exactly, with the same outcome.
+        max_pose_error: largest |difference| of x, y or theta over the steps (m or rad).
+        first_mismatch: index of the first step whose pose differs, or None.
+        message: one line saying what was checked and the result.
+    """
+
+    trajectory: Trajectory
+    matches: bool
+    max_pose_error: float
+    first_mismatch: int | None
+    message: str
+
+
+def replay(session: Session, env: Any = None) -> ReplayResult:
+    """Play ``session`` back (in ``env`` if given, e.g. one wrapped to record video).
+
+    The env is reset with the recorded seed and driven by the recorded actions; the check is that
+    the same seed and the same actions give the same trajectory, step for step.
+    """
+    env = env if env is not None else session.make_env()
+    steps = len(session.steps)
+    trajectory = run_episode(env, ActionReplay(session.actions), seed=session.seed, max_steps=steps)
+    recorded = np.asarray([[r["x"], r["y"], r["theta"]] for r in session.steps], dtype=np.float64)
+    replayed = np.asarray(
+        [[r["x"], r["y"], r["theta"]] for r in trajectory.records], dtype=np.float64
+    )
+    n = min(len(recorded), len(replayed))
+    errors = np.abs(recorded[:n] - replayed[:n]).max(axis=1) if n else np.zeros(0)
+    max_error = float(errors.max()) if n else 0.0
+    differing = np.flatnonzero(errors != 0.0)
+    first = int(differing[0]) if differing.size else None
+    same_length = len(recorded) == len(replayed)
+    same_outcome = all(
+        bool(session.steps[-1].get(key, False)) == bool(trajectory.last_info.get(key, False))
+        for key in ("collision", "success", "out_of_bounds")
+        if steps
+    )
+    matches = same_length and first is None and same_outcome
+    if matches:
+        message = (
+            f"replay matches the recording: {steps} steps, same seed ({session.seed}) and "
+            f"actions gave the same poses exactly (max |error| = {max_error:.3g})"
+        )
+    else:
+        parts = []
+        if not same_length:
+            parts.append(f"{len(replayed)} steps replayed vs {len(recorded)} recorded")
+        if first is not None:
+            parts.append(f"poses differ from step {first} (max |error| = {max_error:.3g})")
+        if not same_outcome:
+            parts.append("the outcome differs")
+        message = "replay does NOT match the recording: " + "; ".join(parts)
+    return ReplayResult(trajectory, matches, max_error, first, message)
