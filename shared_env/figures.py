@@ -211,7 +211,7 @@ def theta_tilde_figure(trajectory: Any, title: str | None = None) -> Figure:
             transform=ax.transAxes, color="0.4",
         )  # fmt: skip
     else:
-        ax.legend(fontsize=8, frameon=False)
+        ax.legend(fontsize=8, frameon=False, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.axhline(0.0, color="0.5", lw=0.8)
     ax.set_xlabel("t (s)")
     ax.set_ylabel(r"$\tilde\theta$ (rad)")
@@ -264,7 +264,7 @@ def signals_figure(trajectory: Any, u_h_max: float | None = None) -> Figure:
 def mark_outliers(ax: Any, t: np.ndarray, values: np.ndarray, factor: float = 5.0) -> None:
     """Zoom the y axis to the bulk of ``values`` when a few samples dwarf it, and mark those.
 
-    When max |v| exceeds ``factor`` times the 99th percentile of |v| (plus 1), the axis is limited
+    When max |v| exceeds ``factor`` times the 95th percentile of |v| (plus 1), the axis is limited
     to +-1.3 times that percentile (plus 1), each sample beyond is drawn as a red triangle at the
     edge (pointing the way it left), and the most extreme one is written out with its time:
     nothing is dropped silently.
@@ -272,7 +272,7 @@ def mark_outliers(ax: Any, t: np.ndarray, values: np.ndarray, factor: float = 5.
     magnitude = np.abs(values)
     if magnitude.size == 0:
         return
-    bulk = float(np.percentile(magnitude, 99)) + 1.0
+    bulk = float(np.percentile(magnitude, 95)) + 1.0
     if magnitude.max() <= factor * bulk:
         return
     limit = 1.3 * bulk

@@ -86,6 +86,9 @@ class VideoWriter:
             self._writer = None
             if self.frames == 0:
                 raise ValueError(f"video {str(self.path)!r}: no frames were appended")
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(self._tmp, 0o666 & ~umask)  # mkstemp creates 0600; open it like any file
             os.replace(self._tmp, self.path)
         finally:
             self.abort()

@@ -238,3 +238,23 @@ def test_dash_segments_and_stride():
         dash_segments((0.0, 0.0), (1.0, 0.0), 0.0)
     with pytest.raises(ValueError, match="spacing"):
         arrow_stride(-1.0, 0.3, 0.05)
+
+
+def test_rollout_without_matplotlib_writes_the_final_frame(tmp_path, monkeypatch):
+    import importlib.util
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location(
+        "script_rollout_frame", root / "scripts/rollout.py"
+    )
+    rollout = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = rollout
+    spec.loader.exec_module(rollout)
+    monkeypatch.setattr(rollout, "has_figures_extra", lambda: False)
+    argv = ["--scenario", "paper-room", "--operator", "idle", "--episodes", "1"]
+    argv += ["--config", '{"max_steps": 20}', "--out", str(tmp_path)]
+    assert rollout.main(argv) == 0
+    frame = pygame.image.load(str(tmp_path / "episode0_final_frame.png"))
+    assert frame.get_size() == (FRAME_WIDTH, FRAME_HEIGHT)
+    assert not list(tmp_path.glob("*.svg"))
