@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import inspect
 import json
 import sys
 import warnings
@@ -94,6 +95,19 @@ def load_overrides(text: str | None) -> dict:
     if path.suffix.lower() in (".json", ".toml", ".yaml", ".yml") and path.exists():
         return shared_env.load_config(path).to_dict()
     return json.loads(text)
+
+
+def operator_kwargs(name: str, config: shared_env.EnvConfig) -> dict[str, Any]:
+    """The env's U_h (``u_h_max``) and control period (``dt``) for operators that take them."""
+    factory = OPERATORS.get(name)
+    if factory is None:
+        return {}
+    try:
+        parameters = inspect.signature(factory).parameters
+    except (TypeError, ValueError):
+        return {}
+    offered = {"u_h_max": config.U_h, "dt": config.dt}
+    return {key: value for key, value in offered.items() if key in parameters}
 
 
 def has_figures_extra() -> bool:
@@ -174,9 +188,7 @@ def run_rollouts(args: argparse.Namespace) -> int:
     for warning in caught:
         print(f"note: {warning.message}", file=sys.stderr)
     base = env.unwrapped
-    operator = make_operator(
-        args.operator, **({"u_h_max": base.config.U_h} if args.operator == "goal-seeking" else {})
-    )
+    operator = make_operator(args.operator, **operator_kwargs(args.operator, base.config))
     env = wrap_for_video(env, args, out)
     rows = []
     written: list[Path] = []

@@ -164,7 +164,7 @@ class Renderer:
 
     # --- drawing helpers ----------------------------------------------------------------------
     def _dotted_circle(self, surface, centre, radius: float, colour, width: int = 1) -> None:
-        n = max(24, int(radius / 3))
+        n = 2 * max(12, int(math.pi * radius / 5))  # dots and gaps of about 5 px
         for k in range(0, n, 2):
             a0 = 2 * math.pi * k / n
             a1 = 2 * math.pi * (k + 1) / n
@@ -263,7 +263,7 @@ class Renderer:
         f = env.state.fstate[0]
         x, y, theta = float(f[K.S_X]), float(f[K.S_Y]), float(f[K.S_THETA])
         centre = to_px(x, y)
-        body = max(5, int(round(max(env.config.robot.radius, 0.06) * scale)))
+        body = max(7, int(round(env.config.robot.radius * scale)))
         colour = ZONE_COLOURS.get(self.last_info.get("zone", "safe"), ROBOT)
         pygame.draw.circle(surface, ROBOT, centre, body)
         pygame.draw.circle(surface, colour, centre, body, 2)
