@@ -151,9 +151,14 @@ def trajectory_figure(
                     zorder=3,
                 )
                 ax.plot(
-                    [], [], ls="none", marker=r"$\leftarrow$", ms=12, color="black",
+                    [],
+                    [],
+                    ls="none",
+                    marker=r"$\leftarrow$",
+                    ms=12,
+                    color="black",
                     label="u_h (left of motion = ccw)",
-                )  # fmt: skip
+                )
     if goal_points:
         for n, event in enumerate(trajectory.goal_events, start=1):
             ex, ey, gx, gy = event["entry_x"], event["entry_y"], event["goal_x"], event["goal_y"]
@@ -207,9 +212,14 @@ def theta_tilde_figure(trajectory: Any, title: str | None = None) -> Figure:
         ax.plot(t[a:b], tt[a:b], "-", lw=1.4, label=label)
     if not runs:
         ax.text(
-            0.5, 0.5, "the robot never entered a danger set M_d", ha="center", va="center",
-            transform=ax.transAxes, color="0.4",
-        )  # fmt: skip
+            0.5,
+            0.5,
+            "the robot never entered a danger set M_d",
+            ha="center",
+            va="center",
+            transform=ax.transAxes,
+            color="0.4",
+        )
     else:
         ax.legend(fontsize=8, frameon=False, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.axhline(0.0, color="0.5", lw=0.8)
@@ -254,9 +264,13 @@ def signals_figure(trajectory: Any, u_h_max: float | None = None) -> Figure:
     axes[-1].set_xlabel("t (s)")
     handles = [Rectangle((0, 0), 1, 1, color=c) for c in ZONE_SHADES.values()]
     fig.legend(
-        handles, ["robot in M_h", "robot in M_d"], fontsize=8, frameon=False,
-        loc="outside lower center", ncol=2,
-    )  # fmt: skip
+        handles,
+        ["robot in M_h", "robot in M_d"],
+        fontsize=8,
+        frameon=False,
+        loc="outside lower center",
+        ncol=2,
+    )
     fig.suptitle(r"operator $u_h$, autonomy $u_a$, applied $\omega$ and allocation $k_s$")
     return fig
 
@@ -285,8 +299,11 @@ def mark_outliers(ax: Any, t: np.ndarray, values: np.ndarray, factor: float = 5.
     k = int(np.argmax(magnitude))
     ax.annotate(
         f"peak {values[k]:.4g} at t = {t[k]:.2f} s (off scale)",
-        (0.01, 0.04), xycoords="axes fraction", fontsize=7, color=TARGET_COLOUR,
-    )  # fmt: skip
+        (0.01, 0.04),
+        xycoords="axes fraction",
+        fontsize=7,
+        color=TARGET_COLOUR,
+    )
 
 
 def save_figure(

@@ -43,7 +43,8 @@ def centre_pixels(env: SharedControlEnv) -> list[tuple[int, int]]:
 
 def test_import_opens_no_window_and_imports_no_gui():
     code = (
-        "import sys, shared_env, agents, shared_env.render, shared_env.drawing;"
+        "import sys, shared_env, agents, agents.keyboard, shared_env.render, shared_env.drawing,"
+        " shared_env.session, shared_env.video;"
         "print('pygame' in sys.modules, 'matplotlib' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
