@@ -34,6 +34,7 @@ from shared_env.allocation import (
     fill_distances,
     update_allocation,
 )
+from shared_env.cbf import safe_rate
 from shared_env.control import is_adversarial, shared_command
 from shared_env.dynamics import (
     actuator_lag,
@@ -89,12 +90,19 @@ P_W_TIME = 31
 P_W_INTERVENTION = 32
 P_W_CLOSING = 33
 P_K_OBS = 34
-N_PARAMS = 35
+P_CBF_LOOKAHEAD = 35
+P_CBF_GAIN = 36
+P_CBF_MARGIN = 37
+P_CBF_FALLBACK = 38
+P_CBF_FALLBACK_RATE = 39
+P_CBF_RATE_LIMIT = 40
+N_PARAMS = 41
 
 #: Filter codes (``P_FILTER``). EXTERNAL means a Python filter supplied omega.
 FILTER_NONE = 0
 FILTER_HARMONIC = 1
 FILTER_EXTERNAL = 2
+FILTER_CBF = 3
 
 #: Allocation modes (``P_ALLOCATION``): the paper's k_s, a constant inside M_d, or traded control.
 ALLOCATION_PAPER = 0
@@ -557,6 +565,43 @@ def singular_perturbation(px, py, gx, gy, cx, cy, band, magnitude) -> float:
 
 
 @jit
+def cbf_filter(u_h, px, py, theta, v, obstacles, n_obstacles, zone, out, params) -> float:
+    """The CBF filter of :mod:`shared_env.cbf`; writes its diagnostics into ``out``.
+
+    k_s is 1 on steps where the filter changed u_h (the rate is then the autonomy's, u_a) and 0
+    where u_h passed unchanged, so omega = k_s u_a + (1 - k_s) u_h (Eq. 2) holds exactly.
+    """
+    omega, feasible, fallback, binding = safe_rate(
+        px,
+        py,
+        theta,
+        v,
+        u_h,
+        obstacles,
+        n_obstacles,
+        params[P_CBF_LOOKAHEAD],
+        params[P_CBF_GAIN],
+        params[P_CBF_MARGIN],
+        min(params[P_OMEGA_MAX], params[P_CBF_RATE_LIMIT]),
+        int(params[P_CBF_FALLBACK]),
+        params[P_CBF_FALLBACK_RATE],
+    )
+    changed = omega != u_h
+    out[O_K_S] = 1.0 if changed else 0.0
+    out[O_U_A] = omega if changed else 0.0
+    out[O_ZONE] = zone
+    out[O_ACTIVE] = binding
+    out[O_THETA_D] = 0.0
+    out[O_THETA_TILDE] = 0.0
+    out[O_ADVERSARIAL] = 0.0
+    out[O_GOAL_SWITCHED] = 0.0
+    out[O_PERTURBATION] = 0.0
+    out[O_FEASIBLE] = 1.0 if feasible else 0.0
+    out[O_FALLBACK] = 1.0 if fallback else 0.0
+    return omega
+
+
+@jit
 def builtin_filter(
     i: int, u_h: float, fstate, istate, obstacles, history, scratch, work, outputs, params
 ) -> float:
@@ -582,6 +627,9 @@ def builtin_filter(
         params[P_EPS],
         params[P_HYSTERESIS] > 0.0,
     )
+    if int(params[P_FILTER]) == FILTER_CBF:
+        istate[i, I_ACTIVE] = -1
+        return cbf_filter(u_h, px, py, theta, v, obstacles[i], n, zone, out, params)
     if int(params[P_FILTER]) == FILTER_NONE:
         active = -1
         switched = False

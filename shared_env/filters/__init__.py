@@ -7,13 +7,41 @@ from typing import Any
 
 from shared_env.config import EnvConfig
 from shared_env.filters.base import FilterStep, RobotState, SafetyFilter
+from shared_env.filters.cbf import CBFFilter
 from shared_env.filters.compiled import CompiledFilter
 from shared_env.filters.harmonic import HarmonicFilter
 from shared_env.filters.none import NoFilter
 
 #: Built-in filters by name; each factory takes the env configuration.
+#:
+#: * ``harmonic``: the paper's shared controller (Eq. 2, 12-16, Sec. 3.4).
+#: * ``harmonic-no-hysteresis``: no hysteresis set (r_h = r_d): the field switches off on leaving
+#:   M_d.
+#: * ``harmonic-no-robust``: the robust term of Eq. (12) removed (k_a2 = 0).
+#: * ``harmonic-fixed-allocation``: k_s = 0.5 wherever the field is on instead of Eq. (13)-(16).
+#: * ``harmonic-superposed``: all obstacles' charges in the field at once instead of switching.
+#: * ``traded``: switched control: k_s = 1 in M_d and 0 elsewhere, and no robust term, so inside
+#:   M_d the rate does not depend on u_h at all (the traded schemes the paper contrasts with).
+#: * ``cbf``: the control-barrier-function baseline (:class:`CBFFilter`).
+#: * ``none``: the operator alone (omega = u_h).
 FILTERS: dict[str, Callable[[EnvConfig], Any]] = {
     "harmonic": lambda config: HarmonicFilter(config),
+    "harmonic-no-hysteresis": lambda config: HarmonicFilter(
+        config, hysteresis=False, name="harmonic-no-hysteresis"
+    ),
+    "harmonic-no-robust": lambda config: HarmonicFilter(
+        config, robust=False, name="harmonic-no-robust"
+    ),
+    "harmonic-fixed-allocation": lambda config: HarmonicFilter(
+        config, allocation="fixed", allocation_constant=0.5, name="harmonic-fixed-allocation"
+    ),
+    "harmonic-superposed": lambda config: HarmonicFilter(
+        config, superpose=True, name="harmonic-superposed"
+    ),
+    "traded": lambda config: HarmonicFilter(
+        config, allocation="traded", robust=False, name="traded"
+    ),
+    "cbf": lambda config: CBFFilter(config),
     "none": lambda config: NoFilter(config),
 }
 
@@ -42,6 +70,7 @@ def make_filter(spec: str | SafetyFilter, config: EnvConfig | None = None) -> Sa
 
 __all__ = [
     "FILTERS",
+    "CBFFilter",
     "CompiledFilter",
     "FilterStep",
     "HarmonicFilter",

@@ -24,7 +24,9 @@ class HarmonicFilter(CompiledFilter):
         config: configuration for direct use (gains, dt, memory).
         hysteresis: keep the hysteresis set M_h (False: the field switches off on leaving M_d).
         allocation: "paper" (Eq. 13-16), "fixed" (constant ``allocation_constant`` wherever the
-            field is on) or "traded" (k_s = 1 in M_d, 0 elsewhere).
+            field is on) or "traded" (k_s = 1 in M_d, 0 elsewhere). With "traded" the robust
+            term of Eq. (12) still reacts to the sign of u_h inside M_d; ``robust=False`` (as in
+            the named filter "traded") gives a rate that ignores u_h there.
         allocation_constant: the constant of the "fixed" allocation, in (0, 1].
         superpose: use all obstacles' charges at once instead of the active obstacle's only.
         robust: keep the robust term of Eq. (12) (False sets k_a2 = 0).

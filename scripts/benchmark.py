@@ -1,0 +1,176 @@
+"""Benchmark safety filters: filters x operators x scenarios x seeds x config axes.
+
+Writes one row per episode (episodes.parquet, episodes.csv), a summary with 95% confidence
+intervals and the worst case (summary.md, summary.csv, summary.png) and the resolved
+configuration (config.json) into --out. Finished cells are kept in --out/cells, so running the
+same command again after an interruption only runs the cells that are missing.
+
+    python scripts/benchmark.py                     # the default preset, under a minute
+    python scripts/benchmark.py --preset smoke      # CI
+    python scripts/benchmark.py --preset stress     # dt, k_a2 around U_h/2, omega_max
+    python scripts/benchmark.py --filters harmonic,cbf --operators worst-case \\
+        --axis dt=0.02,0.1 --axis robot.actuator_tau=0,0.2 --seeds 20
+    python scripts/benchmark.py --engine ray        # a local Ray cluster (--address for one)
+
+Axis and --set values are numbers, inf, true/false or strings; keys are any configuration key
+(leaf names such as k_a2 or dotted ones such as robot.omega_max).
+"""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import json
+import sys
+from typing import Any
+
+from agents import OPERATORS, make_operator
+from shared_env.benchmark import PRESETS, Sweep, run_sweep
+from shared_env.config import EnvConfig
+from shared_env.filters import list_filters
+from shared_env.scenarios import SCENARIOS
+
+
+def operator_factory(name: str, config: EnvConfig) -> Any:
+    """An operator of agents.OPERATORS, told U_h if it takes ``u_h_max``."""
+    if name not in OPERATORS:
+        raise ValueError(f"operator={name!r} is invalid: known operators are {sorted(OPERATORS)}")
+    parameters = inspect.signature(OPERATORS[name]).parameters
+    kwargs = {"u_h_max": config.U_h} if "u_h_max" in parameters else {}
+    return make_operator(name, **kwargs)
+
+
+def parse_value(text: str) -> Any:
+    """A number, inf, true/false or a string."""
+    lowered = text.strip().lower()
+    if lowered in ("inf", "+inf", "infinity"):
+        return float("inf")
+    if lowered in ("true", "false"):
+        return lowered == "true"
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text.strip()
+
+
+def parse_assignment(text: str, option: str) -> tuple[str, list[Any]]:
+    """'key=v1,v2' -> (key, [v1, v2])."""
+    key, sep, values = text.partition("=")
+    if not sep or not key.strip() or not values.strip():
+        raise SystemExit(f"{option} {text!r} is invalid: expected key=value[,value...]")
+    return key.strip(), [parse_value(v) for v in values.split(",")]
+
+
+def split(text: str | None) -> list[str] | None:
+    return None if text is None else [t.strip() for t in text.split(",") if t.strip()]
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--preset",
+        default="default",
+        choices=sorted(PRESETS),
+        help="starting sweep; the options below replace its parts (default: default)",
+    )
+    parser.add_argument("--filters", help=f"comma-separated, from {list_filters()}")
+    parser.add_argument("--operators", help=f"comma-separated, from {sorted(OPERATORS)}")
+    parser.add_argument(
+        "--scenarios",
+        help=f"comma-separated, from {sorted(SCENARIOS)}; name:start picks a named start "
+        "(paper-single:Z2)",
+    )
+    parser.add_argument("--seeds", type=int, help="number of seeds (first-seed, first-seed+1, ...)")
+    parser.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
+    parser.add_argument(
+        "--axis",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2",
+        help="a config axis to sweep (repeatable; replaces the preset's axes)",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=V",
+        help="a config override for every cell (repeatable; added to the preset's)",
+    )
+    parser.add_argument("--engine", default="local", choices=("local", "ray"))
+    parser.add_argument(
+        "--workers", type=int, default=None, help="processes or Ray CPUs (default: 2 or fewer)"
+    )
+    parser.add_argument("--address", default=None, help="address of a running Ray cluster")
+    parser.add_argument("--out", default=None, help="output folder (default runs/benchmark-PRESET)")
+    parser.add_argument(
+        "--fresh", action="store_true", help="run every cell again instead of resuming"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    return parser.parse_args(argv)
+
+
+def build_sweep(args: argparse.Namespace) -> Sweep:
+    """The preset with the command line's replacements."""
+    preset = PRESETS[args.preset]
+    data = preset.to_dict()
+    base = dict(preset.base)
+    for text in args.set:
+        key, values = parse_assignment(text, "--set")
+        if len(values) != 1:
+            raise SystemExit(f"--set {text!r} is invalid: one value only (use --axis to sweep)")
+        base[key] = values[0]
+    axes = dict(preset.axes)
+    if args.axis:
+        axes = dict(parse_assignment(text, "--axis") for text in args.axis)
+    seeds = list(preset.seeds)
+    if args.seeds is not None:
+        if args.seeds < 1:
+            raise SystemExit(f"--seeds={args.seeds} is invalid: must be >= 1")
+        seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    elif args.first_seed:
+        seeds = [s + args.first_seed for s in seeds]
+    return Sweep.build(
+        filters=split(args.filters) or data["filters"],
+        operators=split(args.operators) or data["operators"],
+        scenarios=split(args.scenarios) or data["scenarios"],
+        seeds=seeds,
+        axes=axes,
+        base=base,
+        name=args.preset,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        sweep = build_sweep(args)
+    except ValueError as error:
+        raise SystemExit(str(error)) from error
+    out = args.out or f"runs/benchmark-{args.preset}"
+    print(
+        f"{sweep.name}: {len(sweep.cells())} cells x {len(sweep.seeds)} seeds = "
+        f"{sweep.n_episodes} episodes -> {out}",
+        file=sys.stderr,
+    )
+    result = run_sweep(
+        sweep,
+        out,
+        operator_factory,
+        engine=args.engine,
+        workers=args.workers,
+        address=args.address,
+        resume=not args.fresh,
+        progress=not args.no_progress,
+    )
+    print(result.files["summary_md"].read_text())
+    print(
+        f"ran {len(result.ran)} cells, reused {len(result.reused)}; wrote "
+        + ", ".join(str(p) for p in result.files.values())
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,580 @@
+"""Sweeps of safety filters x operators x scenarios x seeds x config axes, locally or on Ray.
+
+A :class:`Sweep` is plain data: the filters (names of :data:`shared_env.filters.FILTERS`), the
+operators (names the caller's ``operator_factory`` understands), the scenarios (names of
+:data:`shared_env.scenarios.SCENARIOS`, optionally with a named start: ``"paper-single:Z2"``),
+the seeds, base configuration overrides and config axes (``{"dt": (0.02, 0.05), "k_a2": (0.2,
+1.2)}``, any key :class:`~shared_env.config.EnvConfig` accepts). The product of everything but
+the seeds is the list of *cells*; a cell runs all seeds in one process and yields one row per
+episode (:func:`run_cell`): the cell's coordinates, every metric of
+:func:`shared_env.metrics.episode_metrics`, whether the paper's guarantees hold for that
+filter and configuration (``guarantees_hold``), and the measured filter time per step.
+
+:func:`run_sweep` writes, under one output folder::
+
+    config.json           the sweep and the resolved configuration of every cell
+    cells/<key>.json      the rows of one finished cell (written atomically as it finishes)
+    episodes.parquet      all rows (and episodes.csv), merged from the cell files
+    summary.md, summary.csv, summary.png   see :mod:`shared_env.benchmark_report`
+
+A cell's key hashes everything that determines its rows, so re-running an interrupted sweep
+loads the finished cells and runs only the others; changing the sweep changes the keys of the
+cells it affects. Engines: ``"local"`` (a process pool, both cores by default; one worker runs
+in-process) and ``"ray"`` (a local Ray cluster, or ``address=`` for a running one); both run
+the same :func:`run_cell`, so rows are identical for the same seeds except the timing column.
+
+Operators live in the ``agents`` package, which ``shared_env`` never imports: the caller passes
+``operator_factory(name, config) -> operator`` (``scripts/benchmark.py`` passes one built on
+``agents.make_operator``). It must be picklable (a module-level function) for the local engine.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import time
+import warnings
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from shared_env.config import EnvConfig
+from shared_env.env import SharedControlEnv
+from shared_env.filters import FILTERS, make_filter
+from shared_env.filters.base import RobotState
+from shared_env.io import atomic_write_bytes, write_json
+from shared_env.metrics import BENCHMARK_METRICS, episode_metrics, filter_time_per_step
+from shared_env.rollout import Trajectory, run_episode
+from shared_env.scenarios import SCENARIOS, Episode, Scenario, make_scenario
+from shared_env.theory import check_guarantees
+
+OperatorFactory = Callable[[str, EnvConfig], Any]
+
+#: Columns that identify a row's cell (followed by the axis columns and the seed).
+CELL_COLUMNS = ("filter", "operator", "scenario")
+#: Columns measured with a clock: they differ between runs; everything else is deterministic.
+TIMING_COLUMNS = ("filter_time_us",)
+#: Version of the row format; part of every cell key.
+ROW_FORMAT = 1
+
+
+def _canonical(value: Any) -> Any:
+    """A JSON-safe, order-stable form of a configuration value (inf as the string "inf")."""
+    if isinstance(value, float) and math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    if isinstance(value, (list, tuple)):
+        return [_canonical(v) for v in value]
+    if isinstance(value, Mapping):
+        return {str(k): _canonical(v) for k, v in sorted(value.items())}
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def parse_scenario(spec: str) -> Scenario:
+    """A scenario from ``"name"`` or ``"name:start"`` (a named start such as paper-single's Z2)."""
+    name, _, start = spec.partition(":")
+    if name not in SCENARIOS:
+        raise ValueError(f"scenario={spec!r} is invalid: known scenarios are {sorted(SCENARIOS)}")
+    scenario = make_scenario(name)
+    return scenario.with_start(start) if start else scenario
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One point of the sweep: a filter, an operator, a scenario and one value per axis."""
+
+    filter: str
+    operator: str
+    scenario: str
+    axes: tuple[tuple[str, Any], ...]
+    seeds: tuple[int, ...]
+    base: tuple[tuple[str, Any], ...] = ()
+
+    def overrides(self) -> dict[str, Any]:
+        """The configuration overrides of this cell: the base ones, then the axis values."""
+        return {**dict(self.base), **dict(self.axes)}
+
+    def config(self) -> EnvConfig:
+        """The resolved configuration (guarantee checks are recorded per row, never raised)."""
+        return EnvConfig.from_mapping({**self.overrides(), "guarantees": "ignore"})
+
+    def key(self) -> str:
+        """Hash of everything that determines the cell's rows (its file name)."""
+        payload = {
+            "format": ROW_FORMAT,
+            "filter": self.filter,
+            "operator": self.operator,
+            "scenario": self.scenario,
+            "config": self.config().to_dict(),
+            "seeds": list(self.seeds),
+        }
+        text = json.dumps(_canonical(payload), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def label(self) -> str:
+        """Short human-readable name."""
+        axes = ", ".join(f"{k}={v}" for k, v in self.axes)
+        return f"{self.filter} / {self.operator} / {self.scenario}" + (f" [{axes}]" if axes else "")
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """What to run (see the module docstring). Invalid names and values raise ValueError."""
+
+    filters: tuple[str, ...]
+    operators: tuple[str, ...]
+    scenarios: tuple[str, ...]
+    seeds: tuple[int, ...]
+    axes: tuple[tuple[str, tuple[Any, ...]], ...] = ()
+    base: tuple[tuple[str, Any], ...] = ()
+    name: str = "custom"
+
+    def __post_init__(self) -> None:
+        for group in ("filters", "operators", "scenarios", "seeds"):
+            if not getattr(self, group):
+                raise ValueError(f"{group}=() is invalid: give at least one")
+        for name in self.filters:
+            if name not in FILTERS:
+                raise ValueError(f"filter={name!r} is invalid: known filters are {sorted(FILTERS)}")
+        for spec in self.scenarios:
+            parse_scenario(spec)
+        for seed in self.seeds:
+            if not isinstance(seed, (int, np.integer)) or seed < 0:
+                raise ValueError(f"seed={seed!r} is invalid: seeds are integers >= 0")
+        if len(set(self.seeds)) != len(self.seeds):
+            raise ValueError(f"seeds={self.seeds!r} is invalid: seeds must be distinct")
+        EnvConfig.from_mapping(dict(self.base))
+        for key, values in self.axes:
+            if not values:
+                raise ValueError(f"axis {key!r} is invalid: it has no values")
+            if key in ("guarantees",):
+                raise ValueError(f"axis {key!r} is invalid: it is not a model parameter")
+            for value in values:
+                try:
+                    EnvConfig.from_mapping({**dict(self.base), key: value})
+                except ValueError as error:
+                    raise ValueError(f"axis {key}={value!r} is invalid: {error}") from error
+
+    @classmethod
+    def build(
+        cls,
+        filters: Iterable[str],
+        operators: Iterable[str],
+        scenarios: Iterable[str],
+        seeds: Iterable[int],
+        axes: Mapping[str, Iterable[Any]] | None = None,
+        base: Mapping[str, Any] | None = None,
+        name: str = "custom",
+    ) -> Sweep:
+        """A sweep from plain iterables and mappings."""
+        return cls(
+            filters=tuple(filters),
+            operators=tuple(operators),
+            scenarios=tuple(scenarios),
+            seeds=tuple(int(s) for s in seeds),
+            axes=tuple((str(k), tuple(v)) for k, v in (axes or {}).items()),
+            base=tuple((str(k), v) for k, v in (base or {}).items()),
+            name=name,
+        )
+
+    @property
+    def axis_names(self) -> list[str]:
+        return [key for key, _ in self.axes]
+
+    def cells(self) -> list[Cell]:
+        """Every cell, in a fixed order (filters, operators, scenarios, then the axes)."""
+        axis_values = [values for _, values in self.axes]
+        out = []
+        for f, o, s in itertools.product(self.filters, self.operators, self.scenarios):
+            for combo in itertools.product(*axis_values):
+                axes = tuple(zip(self.axis_names, combo, strict=True))
+                out.append(Cell(f, o, s, axes, self.seeds, self.base))
+        return out
+
+    @property
+    def n_episodes(self) -> int:
+        return len(self.cells()) * len(self.seeds)
+
+    def to_dict(self) -> dict[str, Any]:
+        return _canonical(
+            {
+                "name": self.name,
+                "filters": list(self.filters),
+                "operators": list(self.operators),
+                "scenarios": list(self.scenarios),
+                "seeds": list(self.seeds),
+                "axes": {k: list(v) for k, v in self.axes},
+                "base": dict(self.base),
+            }
+        )
+
+
+#: Named sweeps. ``smoke`` is for CI (well under a minute on two cores); ``default`` is what a
+#: new user runs first (under a minute on a laptop); ``stress`` exposes where the ideal-plant
+#: guarantees stop holding (control period, robust gain around U_h/2, rate limit, lag, noise).
+PRESETS: dict[str, Sweep] = {
+    "smoke": Sweep.build(
+        filters=("harmonic", "cbf", "none"),
+        operators=("worst-case", "goal-seeking"),
+        scenarios=("paper-room",),
+        seeds=range(3),
+        axes={"k_a1": (1.5, 16.0)},
+        base={"max_steps": 600},
+        name="smoke",
+    ),
+    "default": Sweep.build(
+        filters=tuple(FILTERS),
+        operators=("idle", "goal-seeking", "worst-case"),
+        scenarios=("paper-room",),
+        seeds=range(10),
+        name="default",
+    ),
+    "stress": Sweep.build(
+        filters=("harmonic", "harmonic-no-robust", "cbf"),
+        operators=("worst-case",),
+        scenarios=("paper-room",),
+        seeds=range(10),
+        axes={
+            "dt": (0.02, 0.05, 0.1),
+            "k_a2": (0.2, 1.2),
+            "robot.omega_max": (math.inf, 1.5),
+        },
+        name="stress",
+    ),
+}
+
+
+def guarantees_hold(filter_name: str, config: EnvConfig, scenario: Scenario) -> bool:
+    """The filter claims the paper's guarantees and the configuration meets their conditions.
+
+    The conditions are Eq. (23), the corrected Eq. (28), an unbounded rate and a sufficient
+    danger radius (:func:`shared_env.theory.check_guarantees`), for the scenario's obstacles
+    (the robot radius added, sampled obstacles at their smallest radius).
+    """
+    safety_filter = make_filter(filter_name, config)
+    if not getattr(safety_filter, "paper_guarantees", False):
+        return False
+    inflate = config.robot.radius
+    radii = [(ob.r_o + inflate, ob.r_d + inflate) for ob in scenario.obstacles]
+    if scenario.random_obstacles:
+        low, _ = scenario.radius_range
+        radii.append((low + inflate, low + scenario.danger_margin + inflate))
+    return check_guarantees(config, radii).holds
+
+
+def replay_filter_time(trajectory: Trajectory, filter_name: str, config: EnvConfig) -> list[float]:
+    """Wall time (s) of each of the episode's filter decisions, replayed by direct calls.
+
+    A fresh filter is reset on the episode's map and called with the pose before each recorded
+    step and that step's u_h. This is the filter's cost as a Python caller sees it (call overhead
+    included); inside the environment the compiled filters run within the step kernel. One
+    untimed call first loads any compiled code, so the times are those of a warm filter.
+    """
+    safety_filter = make_filter(filter_name, config)
+    episode = Episode(
+        obstacles=trajectory.obstacles,
+        start=trajectory.start,
+        target=trajectory.target,
+        bounds=trajectory.bounds,
+    )
+    x, y, theta = trajectory.start
+    omega = 0.0
+    start_state = RobotState(x, y, theta, config.robot.v, 0.0, 0.0)
+    if trajectory.records:
+        safety_filter.reset(episode, start_state, None)
+        safety_filter(start_state, trajectory.records[0]["u_h"], config.dt)
+    safety_filter.reset(episode, start_state, None)
+    durations = []
+    t = 0.0
+    for record in trajectory.records:
+        state = RobotState(x, y, theta, config.robot.v, omega, t)
+        start = time.perf_counter()
+        safety_filter(state, record["u_h"], config.dt)
+        durations.append(time.perf_counter() - start)
+        x, y, theta, omega, t = (
+            record["x"],
+            record["y"],
+            record["theta"],
+            record["omega"],
+            record["t"],
+        )
+    return durations
+
+
+def run_cell(cell: Cell, operator_factory: OperatorFactory) -> list[dict[str, Any]]:
+    """Run every seed of one cell; one row per episode (deterministic except TIMING_COLUMNS)."""
+    config = cell.config()
+    scenario = parse_scenario(cell.scenario)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = SharedControlEnv(scenario=scenario, filter=cell.filter, config=config)
+    operator = operator_factory(cell.operator, config)
+    promised = guarantees_hold(cell.filter, config, scenario)
+    rows = []
+    for seed in cell.seeds:
+        trajectory = run_episode(env, operator, seed=int(seed))
+        row: dict[str, Any] = {
+            "cell": cell.key(),
+            "filter": cell.filter,
+            "operator": cell.operator,
+            "scenario": cell.scenario,
+        }
+        row.update(dict(cell.axes))
+        row["seed"] = int(seed)
+        row.update(episode_metrics(trajectory, config))
+        row["guarantees_hold"] = promised
+        durations = replay_filter_time(trajectory, cell.filter, config)
+        row["filter_time_us"] = 1e6 * filter_time_per_step(durations)
+        rows.append(row)
+    env.close()
+    return rows
+
+
+def _run_cell_job(cell: Cell, operator_factory: OperatorFactory) -> tuple[str, list[dict]]:
+    warnings.simplefilter("ignore")
+    return cell.key(), run_cell(cell, operator_factory)
+
+
+# --- cell files -------------------------------------------------------------------------------
+def _json_value(value: Any) -> Any:
+    if isinstance(value, (np.bool_, bool)):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, (np.floating, float)):
+        return float(value)
+    return value
+
+
+def write_cell(folder: Path, cell: Cell, rows: Sequence[Mapping[str, Any]]) -> Path:
+    """The rows of a finished cell as ``folder/<key>.json`` (atomic; NaN/inf kept exact)."""
+    payload = {
+        "cell": cell.key(),
+        "label": cell.label(),
+        "rows": [{k: _json_value(v) for k, v in row.items()} for row in rows],
+    }
+    text = json.dumps(payload, indent=1, allow_nan=True)
+    return atomic_write_bytes(folder / f"{cell.key()}.json", text.encode())
+
+
+def read_cell(path: Path) -> list[dict[str, Any]] | None:
+    """Rows of a cell file, or None if it is unreadable (it is then run again)."""
+    try:
+        return json.loads(path.read_text())["rows"]
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+# --- engines ----------------------------------------------------------------------------------
+@dataclass
+class SweepResult:
+    """What :func:`run_sweep` produced."""
+
+    rows: list[dict[str, Any]]
+    ran: list[str] = field(default_factory=list)
+    reused: list[str] = field(default_factory=list)
+    files: dict[str, Path] = field(default_factory=dict)
+
+    def frame(self) -> Any:
+        """The rows as a pandas DataFrame."""
+        import pandas as pd
+
+        return pd.DataFrame(self.rows)
+
+
+def _progress(total: int, enabled: bool, description: str) -> Any:
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, disable=not enabled, desc=description, unit="episode")
+
+
+def _run_local(
+    pending: list[Cell],
+    operator_factory: OperatorFactory,
+    workers: int,
+    on_done: Callable[[Cell, list[dict]], None],
+) -> None:
+    if workers <= 1:
+        for cell in pending:
+            with warnings.catch_warnings():
+                _, rows = _run_cell_job(cell, operator_factory)
+            on_done(cell, rows)
+        return
+    by_key = {cell.key(): cell for cell in pending}
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        futures = {pool.submit(_run_cell_job, cell, operator_factory) for cell in pending}
+        while futures:
+            done, futures = wait(futures, return_when=FIRST_COMPLETED)
+            for future in done:
+                key, rows = future.result()
+                on_done(by_key[key], rows)
+
+
+def _project_root() -> str:
+    return str(Path(__file__).resolve().parent.parent)
+
+
+def _run_ray(
+    pending: list[Cell],
+    operator_factory: OperatorFactory,
+    workers: int,
+    address: str | None,
+    on_done: Callable[[Cell, list[dict]], None],
+) -> None:
+    try:
+        import ray
+    except ImportError as error:  # pragma: no cover - depends on the installation
+        raise ValueError(
+            "engine='ray' is invalid here: Ray is not installed (pip install 'shared_env[ray]')"
+        ) from error
+    started = False
+    if not ray.is_initialized():
+        if address is None:
+            path = os.pathsep.join(p for p in (_project_root(), os.environ.get("PYTHONPATH")) if p)
+            ray.init(
+                num_cpus=workers,
+                include_dashboard=False,
+                log_to_driver=False,
+                runtime_env={"env_vars": {"PYTHONPATH": path, "NUMBA_NUM_THREADS": "1"}},
+            )
+        else:
+            ray.init(address=address, log_to_driver=False)
+        started = True
+    try:
+        remote = ray.remote(num_cpus=1)(_run_cell_job)
+        by_key = {cell.key(): cell for cell in pending}
+        factory_ref = ray.put(operator_factory)
+        refs = [remote.remote(cell, factory_ref) for cell in pending]
+        while refs:
+            done, refs = ray.wait(refs, num_returns=1)
+            key, rows = ray.get(done[0])
+            on_done(by_key[key], rows)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def resolved_configuration(sweep: Sweep) -> dict[str, Any]:
+    """The sweep and, per cell, the resolved configuration, filter settings and scenario."""
+    cells = []
+    for cell in sweep.cells():
+        config = cell.config()
+        cells.append(
+            {
+                "key": cell.key(),
+                "label": cell.label(),
+                "filter": make_filter(cell.filter, config).describe(),
+                "operator": cell.operator,
+                "scenario": parse_scenario(cell.scenario).to_dict(),
+                "config": config.to_dict(),
+            }
+        )
+    from shared_env import __version__
+
+    return _canonical({"sweep": sweep.to_dict(), "shared_env_version": __version__, "cells": cells})
+
+
+def run_sweep(
+    sweep: Sweep,
+    out: str | Path,
+    operator_factory: OperatorFactory,
+    *,
+    engine: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+    resume: bool = True,
+    progress: bool = True,
+    report: bool = True,
+) -> SweepResult:
+    """Run (or finish) a sweep into ``out``; see the module docstring for the files.
+
+    Args:
+        sweep: what to run.
+        out: output folder.
+        operator_factory: ``factory(name, config) -> operator`` (picklable).
+        engine: "local" (process pool) or "ray".
+        workers: processes (local) or CPUs of a started Ray cluster; default min(2, cpu count).
+        address: address of a running Ray cluster (engine "ray" only).
+        resume: reuse finished cell files in ``out/cells``; False runs every cell again.
+        progress: show a progress bar.
+        report: write the merged tables, the summary and the figure.
+    """
+    if engine not in ("local", "ray"):
+        raise ValueError(f"engine={engine!r} is invalid: choose 'local' or 'ray'")
+    if address is not None and engine != "ray":
+        raise ValueError(f"address={address!r} is invalid with engine={engine!r}: use 'ray'")
+    workers = workers if workers is not None else min(2, os.cpu_count() or 1)
+    if not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers={workers!r} is invalid: must be an integer >= 1")
+    for name in sweep.operators:
+        operator_factory(name, EnvConfig())
+    out = Path(out)
+    cells_dir = out / "cells"
+    cells_dir.mkdir(parents=True, exist_ok=True)
+    files = {"config": write_json(out / "config.json", resolved_configuration(sweep))}
+
+    cells = sweep.cells()
+    finished: dict[str, list[dict[str, Any]]] = {}
+    result = SweepResult(rows=[])
+    if resume:
+        for cell in cells:
+            rows = read_cell(cells_dir / f"{cell.key()}.json")
+            if rows is not None:
+                finished[cell.key()] = rows
+                result.reused.append(cell.key())
+    pending = [cell for cell in cells if cell.key() not in finished]
+    bar = _progress(len(cells) * len(sweep.seeds), progress, f"benchmark {sweep.name}")
+    bar.update(len(finished) * len(sweep.seeds))
+
+    def on_done(cell: Cell, rows: list[dict[str, Any]]) -> None:
+        write_cell(cells_dir, cell, rows)
+        finished[cell.key()] = rows
+        result.ran.append(cell.key())
+        bar.update(len(rows))
+
+    try:
+        if pending:
+            if engine == "local":
+                _run_local(pending, operator_factory, workers, on_done)
+            else:
+                _run_ray(pending, operator_factory, workers, address, on_done)
+    finally:
+        bar.close()
+    result.rows = [row for cell in cells for row in finished[cell.key()]]
+    if report:
+        from shared_env.benchmark_report import write_report
+
+        files.update(write_report(result.rows, sweep.axis_names, out))
+    result.files = files
+    return result
+
+
+def deterministic_columns(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Rows without the clock-measured columns (what must agree between engines and runs)."""
+    return [{k: v for k, v in row.items() if k not in TIMING_COLUMNS} for row in rows]
+
+
+__all__ = [
+    "BENCHMARK_METRICS",
+    "CELL_COLUMNS",
+    "PRESETS",
+    "TIMING_COLUMNS",
+    "Cell",
+    "Sweep",
+    "SweepResult",
+    "deterministic_columns",
+    "guarantees_hold",
+    "parse_scenario",
+    "replay_filter_time",
+    "run_cell",
+    "run_sweep",
+]
