@@ -127,7 +127,9 @@ def wilson_interval(successes: int, n: int) -> tuple[float, float]:
     z2 = Z_95 * Z_95
     centre = (p + z2 / (2 * n)) / (1 + z2 / n)
     half = Z_95 / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
-    return max(0.0, centre - half), min(1.0, centre + half)
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    high = 1.0 if successes == n else min(1.0, centre + half)
+    return low, high
 
 
 def mean_interval(values: Sequence[float]) -> tuple[float, float, float, int]:
@@ -145,7 +147,10 @@ def mean_interval(values: Sequence[float]) -> tuple[float, float, float, int]:
 
 
 def summarize(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> list[dict[str, Any]]:
-    """One summary row per (filter, operator, scenario, axes) group, in first-seen order."""
+    """One summary row per (filter, operator, scenario, axes) group, in first-seen order.
+
+    Metrics missing from every row are left out; a missing value counts as NaN.
+    """
     keys = [*CELL_COLUMNS, *axes]
     groups: dict[tuple, list[Mapping[str, Any]]] = {}
     for row in rows:
@@ -157,6 +162,8 @@ def summarize(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> list[di
         summary["guarantees_hold"] = all(bool(m.get("guarantees_hold")) for m in members)
         for metric, (direction, binary) in SUMMARY_METRICS.items():
             values = [m.get(metric) for m in members]
+            if all(v is None for v in values):
+                continue
             if binary:
                 flags = [bool(v) for v in values]
                 mean = sum(flags) / len(flags)
@@ -164,8 +171,9 @@ def summarize(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> list[di
                 n = len(flags)
                 worst = float(max(flags) if direction == "max" else min(flags))
             else:
-                mean, low, high, n = mean_interval([float(v) for v in values])
-                finite = [float(v) for v in values if v is not None and math.isfinite(float(v))]
+                numbers = [math.nan if v is None else float(v) for v in values]
+                mean, low, high, n = mean_interval(numbers)
+                finite = [v for v in numbers if math.isfinite(v)]
                 worst = math.nan
                 if finite:
                     worst = max(finite) if direction == "max" else min(finite)
@@ -193,6 +201,9 @@ def markdown_table(summary: Sequence[Mapping[str, Any]], axes: Sequence[str]) ->
         cells.append(str(row["episodes"]))
         cells.append("yes" if row["guarantees_hold"] else "no")
         for metric in TABLE_METRICS:
+            if f"{metric}_mean" not in row:
+                cells.append("-")
+                continue
             mean = _number(row[f"{metric}_mean"])
             low, high = row[f"{metric}_ci_low"], row[f"{metric}_ci_high"]
             interval = "" if math.isnan(low) else f" [{_number(low)}, {_number(high)}]"

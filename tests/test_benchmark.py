@@ -1,0 +1,240 @@
+"""The benchmark runner: sweeps, statistics, engines, resume, and the harmonic filter's promise."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from scripts.benchmark import build_sweep, operator_factory, parse_args
+from shared_env.benchmark import (
+    PRESETS,
+    Sweep,
+    deterministic_columns,
+    run_sweep,
+)
+from shared_env.benchmark_report import (
+    Z_95,
+    mean_interval,
+    summarize,
+    t_critical,
+    wilson_interval,
+)
+
+ROOT = Path(__file__).resolve().parent.parent
+TINY = Sweep.build(
+    filters=("harmonic", "none"),
+    operators=("worst-case",),
+    scenarios=("paper-room",),
+    seeds=range(2),
+    axes={"dt": (0.05, 0.1)},
+    base={"max_steps": 150},
+    name="tiny",
+)
+
+
+def same_rows(a, b) -> bool:
+    """Rows equal in every deterministic column (NaN equal to NaN)."""
+    dump = lambda rows: json.dumps(deterministic_columns(rows), sort_keys=True)  # noqa: E731
+    return dump(a) == dump(b)
+
+
+# --- sweeps -------------------------------------------------------------------------------------
+def test_sweep_cells_are_the_product_of_everything_but_the_seeds():
+    cells = TINY.cells()
+    assert len(cells) == 2 * 1 * 1 * 2
+    assert len({c.key() for c in cells}) == len(cells)
+    assert TINY.n_episodes == 8
+    assert cells[1].config().dt == 0.1 and cells[1].config().max_steps == 150
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"filters": ("nope",)}, "filter='nope'"),
+        ({"scenarios": ("nowhere",)}, "scenario='nowhere'"),
+        ({"axes": {"k_a1": (1.0, -1.0)}}, "k_a1=-1.0"),
+        ({"axes": {"no_such_key": (1,)}}, "no_such_key"),
+        ({"seeds": ()}, "seeds"),
+        ({"seeds": (1, 1)}, "seeds"),
+    ],
+)
+def test_bad_sweeps_raise_naming_the_field(kwargs, message):
+    spec = {
+        "filters": ("harmonic",),
+        "operators": ("idle",),
+        "scenarios": ("paper-room",),
+        "seeds": (0,),
+        **kwargs,
+    }
+    with pytest.raises(ValueError, match=message):
+        Sweep.build(**spec)
+
+
+def test_presets_are_valid_and_the_command_line_replaces_their_parts():
+    assert {"smoke", "default", "stress"} <= set(PRESETS)
+    args = parse_args(
+        ["--preset", "smoke", "--filters", "cbf", "--seeds", "2", "--axis", "k_a2=0.2,1.2"]
+    )
+    sweep = build_sweep(args)
+    assert sweep.filters == ("cbf",) and sweep.seeds == (0, 1)
+    assert sweep.axes == (("k_a2", (0.2, 1.2)),)
+    assert dict(sweep.base)["max_steps"] == 600
+    with pytest.raises(ValueError, match="operator='nobody'"):
+        operator_factory("nobody", TINY.cells()[0].config())
+
+
+# --- statistics ---------------------------------------------------------------------------------
+def _t_quantile_by_integration(df: int) -> float:
+    """The 0.975 quantile of Student's t, by integrating its density and bisecting."""
+    log_c = math.lgamma((df + 1) / 2) - math.lgamma(df / 2) - 0.5 * math.log(df * math.pi)
+
+    def cdf_above_zero(x: float) -> float:
+        grid = np.linspace(0.0, x, 20001)
+        pdf = np.exp(log_c - (df + 1) / 2 * np.log1p(grid**2 / df))
+        return float(np.trapezoid(pdf, grid))
+
+    low, high = 0.0, 20.0
+    for _ in range(60):
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if cdf_above_zero(mid) < 0.475 else (low, mid)
+    return 0.5 * (low + high)
+
+
+@pytest.mark.parametrize("df", [1, 2, 5, 12, 30, 31, 45, 100, 400])
+def test_t_critical_matches_the_integrated_density(df):
+    assert t_critical(df) == pytest.approx(_t_quantile_by_integration(df), rel=2e-4)
+
+
+@pytest.mark.parametrize(("k", "n"), [(0, 5), (1, 5), (3, 10), (10, 10), (17, 40)])
+def test_wilson_bounds_solve_the_score_equation(k, n):
+    low, high = wilson_interval(k, n)
+    p_hat = k / n
+    for bound in (low, high):
+        if abs(bound - p_hat) < 1e-9:
+            assert p_hat in (0.0, 1.0)  # the interval ends at an observed 0 or 1
+        else:
+            score = abs(p_hat - bound) / math.sqrt(bound * (1 - bound) / n)
+            assert score == pytest.approx(Z_95, rel=1e-9)
+    assert low <= p_hat <= high
+
+
+def test_mean_interval_by_hand_and_nan_left_out():
+    mean, low, high, n = mean_interval([1.0, 2.0, 3.0, math.nan])
+    assert (mean, n) == (2.0, 3)
+    assert high - mean == pytest.approx(4.302652730 * 1.0 / math.sqrt(3))
+    assert math.isnan(mean_interval([5.0])[1])
+
+
+def test_summary_worst_case_and_rates():
+    rows = [
+        {"filter": "f", "operator": "o", "scenario": "s", "collision": c, "R_m": r}
+        for c, r in ((False, 0.5), (True, 0.3), (False, 0.7))
+    ]
+    (summary,) = summarize(rows, [])
+    assert summary["collision_mean"] == pytest.approx(1 / 3)
+    assert summary["collision_worst"] == 1.0
+    assert summary["R_m_worst"] == 0.3 and summary["R_m_mean"] == pytest.approx(0.5)
+    assert (summary["collision_ci_low"], summary["collision_ci_high"]) == wilson_interval(1, 3)
+
+
+# --- engines and files --------------------------------------------------------------------------
+def test_local_processes_and_in_process_give_identical_rows(tmp_path):
+    serial = run_sweep(TINY, tmp_path / "a", operator_factory, workers=1, progress=False)
+    pooled = run_sweep(TINY, tmp_path / "b", operator_factory, workers=2, progress=False)
+    assert len(serial.rows) == TINY.n_episodes
+    assert same_rows(serial.rows, pooled.rows)
+    files = serial.files
+    for key in ("config", "episodes_parquet", "episodes_csv", "summary_md", "summary_png"):
+        assert files[key].exists() and files[key].stat().st_size > 0
+    frame = pd.read_parquet(files["episodes_parquet"])
+    assert len(frame) == TINY.n_episodes and set(frame["dt"]) == {0.05, 0.1}
+    table = files["summary_md"].read_text()
+    assert table.count("| harmonic |") == 2 and table.count("| none |") == 2
+    config = json.loads(files["config"].read_text())
+    assert len(config["cells"]) == 4 and config["sweep"]["axes"] == {"dt": [0.05, 0.1]}
+
+
+def test_resume_reuses_finished_cells(tmp_path):
+    first = run_sweep(TINY, tmp_path, operator_factory, workers=1, progress=False)
+    assert len(first.ran) == 4 and not first.reused
+    victim = tmp_path / "cells" / f"{first.ran[1]}.json"
+    victim.unlink()
+    second = run_sweep(TINY, tmp_path, operator_factory, workers=1, progress=False)
+    assert second.ran == [first.ran[1]] and len(second.reused) == 3
+    assert same_rows(first.rows, second.rows)
+
+
+def test_resume_after_a_killed_run(tmp_path):
+    out = tmp_path / "run"
+    command = [
+        sys.executable,
+        str(ROOT / "scripts" / "benchmark.py"),
+        "--preset", "smoke",
+        "--filters", "harmonic",
+        "--operators", "worst-case",
+        "--axis", "k_a1=1.0,1.5,2.0,2.5,3.0,3.5,4.0,4.5",
+        "--seeds", "1",
+        "--workers", "1",
+        "--no-progress",
+        "--out", str(out),
+    ]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    process = subprocess.Popen(
+        command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    cells = out / "cells"
+    deadline = time.monotonic() + 60
+    try:
+        while time.monotonic() < deadline and len(list(cells.glob("*.json"))) < 2:
+            assert process.poll() is None, "the sweep finished before it could be interrupted"
+            time.sleep(0.02)
+    finally:
+        process.send_signal(signal.SIGKILL)
+        process.wait()
+    survivors = {p.name: p.stat().st_mtime_ns for p in cells.glob("*.json")}
+    assert 2 <= len(survivors) < 8
+    assert not list(cells.glob("*.tmp"))
+    sweep = build_sweep(parse_args(command[2:]))
+    resumed = run_sweep(sweep, out, operator_factory, workers=1, progress=False)
+    assert len(resumed.reused) == len(survivors) and len(resumed.ran) == 8 - len(survivors)
+    for name, mtime in survivors.items():
+        assert (cells / name).stat().st_mtime_ns == mtime
+    fresh = run_sweep(sweep, tmp_path / "fresh", operator_factory, workers=1, progress=False)
+    assert same_rows(resumed.rows, fresh.rows)
+
+
+def test_harmonic_never_collides_on_the_smoke_preset_where_theory_promises_it(tmp_path):
+    smoke = PRESETS["smoke"]
+    sweep = Sweep.build(
+        filters=("harmonic",),
+        operators=smoke.operators,
+        scenarios=smoke.scenarios,
+        seeds=smoke.seeds,
+        axes=dict(smoke.axes),
+        base=dict(smoke.base),
+    )
+    rows = run_sweep(sweep, tmp_path, operator_factory, workers=1, progress=False).rows
+    promised = [r for r in rows if r["guarantees_hold"]]
+    assert promised, "the smoke preset must contain a configuration meeting the guarantees"
+    assert not any(r["collision"] for r in promised)
+    assert all(r["min_clearance"] >= 0.0 for r in promised)
+
+
+@pytest.mark.slow
+def test_ray_and_local_give_identical_rows(tmp_path):
+    pytest.importorskip("ray")
+    local = run_sweep(TINY, tmp_path / "local", operator_factory, workers=1, progress=False)
+    ray_rows = run_sweep(
+        TINY, tmp_path / "ray", operator_factory, engine="ray", workers=2, progress=False
+    )
+    assert same_rows(local.rows, ray_rows.rows)
