@@ -108,13 +108,22 @@ class Cell:
         return EnvConfig.from_mapping({**self.overrides(), "guarantees": "ignore"})
 
     def key(self) -> str:
-        """Hash of everything that determines the cell's rows (its file name)."""
+        """Hash of everything that determines the cell's rows (its file name): the filter's
+        settings, the scenario's definition, the resolved configuration, the seeds and the
+        package version. The operator is known by name only: change its name when changing
+        its behaviour, or run with ``resume=False``."""
+        from shared_env import __version__
+
+        config = self.config()
         payload = {
             "format": ROW_FORMAT,
+            "version": __version__,
             "filter": self.filter,
+            "filter_settings": make_filter(self.filter, config).describe(),
             "operator": self.operator,
             "scenario": self.scenario,
-            "config": self.config().to_dict(),
+            "scenario_definition": parse_scenario(self.scenario).to_dict(),
+            "config": config.to_dict(),
             "seeds": list(self.seeds),
         }
         text = json.dumps(_canonical(payload), sort_keys=True)

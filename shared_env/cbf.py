@@ -77,8 +77,12 @@ def barrier_terms(
     margin: float,
 ):
     """(h, a, b) of the look-ahead barrier for one obstacle: h' = a + b omega (module doc)."""
-    ex = math.cos(theta)
-    ey = math.sin(theta)
+    return _barrier(px, py, math.cos(theta), math.sin(theta), v, cx, cy, r_o, lookahead, margin)
+
+
+@jit
+def _barrier(px, py, ex, ey, v, cx, cy, r_o, lookahead, margin):
+    """:func:`barrier_terms` with the heading given as its unit vector (ex, ey)."""
     rx = px + lookahead * ex - cx
     ry = py + lookahead * ey - cy
     rho = r_o + lookahead + margin
@@ -143,11 +147,14 @@ def safe_rate(
     hi_j = -1
     critical = -1
     critical_h = math.inf
+    ex = math.cos(theta)
+    ey = math.sin(theta)
     for j in range(n_obstacles):
-        h, a, b = barrier_terms(
+        h, a, b = _barrier(
             px,
             py,
-            theta,
+            ex,
+            ey,
             v,
             obstacles[j, _OB_X],
             obstacles[j, _OB_Y],
