@@ -227,9 +227,13 @@ class Sweep:
         )
 
 
-#: Named sweeps. ``smoke`` is for CI (well under a minute on two cores); ``default`` is what a
-#: new user runs first (under a minute on a laptop); ``stress`` exposes where the ideal-plant
-#: guarantees stop holding (control period, robust gain around U_h/2, rate limit, lag, noise).
+#: Named sweeps. ``smoke`` is for CI (36 episodes, about 10 s on two cores); ``default`` is what
+#: a new user runs first (every filter x three operators x 10 seeds, 240 episodes, about 25 s on
+#: two cores); ``stress`` exposes where the ideal-plant guarantees stop holding: control period,
+#: robust gain below and above U_h/2 and a rate limit (360 episodes, about 1.5 min). Actuator lag
+#: and sensor noise are axes too (``robot.actuator_tau``, ``robot.position_noise``). The smoke
+#: preset's k_a1 = 16 meets the corrected Eq. (28) for the paper's obstacles, so the paper's
+#: guarantees hold there.
 PRESETS: dict[str, Sweep] = {
     "smoke": Sweep.build(
         filters=("harmonic", "cbf", "none"),
@@ -412,6 +416,11 @@ def _run_local(
     workers: int,
     on_done: Callable[[Cell, list[dict]], None],
 ) -> None:
+    """Run cells in this process (one worker) or a pool of fresh ("spawn") processes.
+
+    ``on_done`` runs in this process as each cell finishes, so finished cells are saved even if
+    the sweep is interrupted later.
+    """
     if workers <= 1:
         for cell in pending:
             with warnings.catch_warnings():
@@ -439,6 +448,12 @@ def _run_ray(
     address: str | None,
     on_done: Callable[[Cell, list[dict]], None],
 ) -> None:
+    """Run cells as Ray tasks (one CPU each) and save each as it finishes.
+
+    Without ``address`` a local cluster with ``workers`` CPUs is started (and stopped at the
+    end), its workers given this project on PYTHONPATH. With ``address`` the tasks go to a running
+    cluster, whose nodes must have this package (and the operators' package) installed.
+    """
     try:
         import ray
     except ImportError as error:  # pragma: no cover - depends on the installation

@@ -22,7 +22,8 @@ from shared_env.filters.none import NoFilter
 #: * ``harmonic-superposed``: all obstacles' charges in the field at once instead of switching.
 #: * ``traded``: switched control: k_s = 1 in M_d and 0 elsewhere, and no robust term, so inside
 #:   M_d the rate does not depend on u_h at all (the traded schemes the paper contrasts with).
-#: * ``cbf``: the control-barrier-function baseline (:class:`CBFFilter`).
+#: * ``cbf``: the control-barrier-function baseline (:class:`CBFFilter`: look-ahead barrier with
+#:   l = 0.2 m, class-K gain kappa = 1/s, margin 0.02 m, |omega| <= 4 rad/s, fallback "nearest").
 #: * ``none``: the operator alone (omega = u_h).
 FILTERS: dict[str, Callable[[EnvConfig], Any]] = {
     "harmonic": lambda config: HarmonicFilter(config),
