@@ -20,6 +20,8 @@ from shared_env.benchmark import (
     PRESETS,
     Sweep,
     deterministic_columns,
+    guarantees_hold,
+    parse_scenario,
     run_sweep,
 )
 from shared_env.benchmark_report import (
@@ -29,6 +31,8 @@ from shared_env.benchmark_report import (
     t_critical,
     wilson_interval,
 )
+from shared_env.config import EnvConfig
+from shared_env.theory import minimum_k_a1
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = Sweep.build(
@@ -238,3 +242,17 @@ def test_ray_and_local_give_identical_rows(tmp_path):
         TINY, tmp_path / "ray", operator_factory, engine="ray", workers=2, progress=False
     )
     assert same_rows(local.rows, ray_rows.rows)
+
+
+def test_guarantees_hold_only_for_the_paper_filter_meeting_every_condition():
+    room = parse_scenario("paper-room")
+    ob = room.obstacles[0]
+    needed = minimum_k_a1(0.3, ob.r_o, ob.r_d, 0.5, 0.1)
+    above = EnvConfig.from_mapping({"k_a1": 1.01 * needed})
+    below = EnvConfig.from_mapping({"k_a1": 0.99 * needed})
+    assert guarantees_hold("harmonic", above, room)
+    assert not guarantees_hold("harmonic", below, room)
+    assert not guarantees_hold("harmonic", above.replace({"k_a2": 0.9}), room)  # Eq. (23)
+    assert not guarantees_hold("harmonic", above.replace({"robot.omega_max": 5.0}), room)
+    for other in ("harmonic-no-robust", "traded", "cbf", "none"):
+        assert not guarantees_hold(other, above, room)
