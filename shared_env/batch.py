@@ -142,6 +142,19 @@ class KernelState:
             self.arrays["scratch"][:, :, :n] = old["scratch"]
         for key, value in self.arrays.items():
             setattr(self, key, value)
+        # The per-env arrays of kernel.step_env, in its argument order.
+        self._step_arrays = (
+            self.fstate,
+            self.istate,
+            self.obstacles,
+            self.history,
+            self.scratch,
+            self.work,
+            self.rng,
+            self.outputs,
+            self.params,
+            self.obs,
+        )
 
     # --- episodes -------------------------------------------------------------------------
     def write_spec(self, i: int, scenario: Scenario, start: Any = None, target: Any = None) -> None:
@@ -206,36 +219,8 @@ class KernelState:
 
     def step_one(self, i: int, action: float) -> None:
         """One control period of env i (compiled filter in the kernel, else the Python filter)."""
-        if self.compiled and self.n_envs == 1:
-            K.step_single(
-                action,
-                self.fstate,
-                self.istate,
-                self.obstacles,
-                self.history,
-                self.scratch,
-                self.work,
-                self.rng,
-                self.outputs,
-                self.params,
-                self.obs,
-            )
-            return
         if self.compiled:
-            K.step_env(
-                i,
-                action,
-                self.fstate,
-                self.istate,
-                self.obstacles,
-                self.history,
-                self.scratch,
-                self.work,
-                self.rng,
-                self.outputs,
-                self.params,
-                self.obs,
-            )
+            K.step_env(i, action, *self._step_arrays)
             return
         u_h = self.config.U_h * min(1.0, max(-1.0, action))
         K.measure(i, self.fstate, self.istate, self.history, self.rng, self.params)
@@ -278,16 +263,7 @@ class KernelState:
                 self.final_fstate,
                 self.spec,
                 self.fixed,
-                self.fstate,
-                self.istate,
-                self.obstacles,
-                self.history,
-                self.scratch,
-                self.work,
-                self.rng,
-                self.outputs,
-                self.params,
-                self.obs,
+                *self._step_arrays,
             )
             for i in np.flatnonzero(self.status):
                 raise_for_status(int(self.status[i]), self.scenarios[i], self.spec[i])

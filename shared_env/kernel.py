@@ -841,16 +841,6 @@ def step_env(
 
 
 @jit
-def step_single(
-    action, fstate, istate, obstacles, history, scratch, work, rng, outputs, params, obs
-):
-    """:func:`step_env` for env 0 (the single environment)."""
-    step_env(
-        0, action, fstate, istate, obstacles, history, scratch, work, rng, outputs, params, obs
-    )
-
-
-@jit
 def copy_row(destination, source) -> None:
     """destination[:] = source for 1-d rows, without a temporary."""
     for k in range(source.shape[0]):
