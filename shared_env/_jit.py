@@ -1,6 +1,7 @@
 """The one place that decides how the step kernel is compiled.
 
-Every scalar function of the math modules is decorated with :func:`jit`. With numba available
+Every function of the math modules and the kernel is decorated with :data:`jit`, the kernel's
+per-env entry points with :data:`jit_entry`. With numba available
 and ``NUMBA_DISABLE_JIT`` unset they are compiled in nopython mode (cached on disk); with
 ``NUMBA_DISABLE_JIT=1`` numba returns the plain Python functions, so the same code runs as pure
 Python for debugging and coverage.
@@ -24,8 +25,14 @@ def _njit(**options):
     return decorator
 
 
-#: Compile a scalar kernel function (nopython, cached, no fast-math so NaN checks stay exact).
-jit = _njit(cache=True, nogil=True)
+#: Compile a kernel function and inline it into its jitted callers (numba IR inlining): the
+#: kernel's small functions take many arrays, and a call per function per env-step cost more
+#: than their work. Called from Python, such a function is compiled on its own.
+jit = _njit(cache=True, nogil=True, inline="always")
+
+#: Compile an entry point of the kernel that stays a call (one per env-step or reset): inlining
+#: it too would only multiply compile time.
+jit_entry = _njit(cache=True, nogil=True)
 
 #: Compile a batched kernel whose outer loop is ``numba.prange``.
 jit_parallel = _njit(cache=True, nogil=True, parallel=True)

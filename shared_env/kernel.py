@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from shared_env._jit import jit, jit_parallel, prange
+from shared_env._jit import jit, jit_entry, jit_parallel, prange
 from shared_env.allocation import (
     OB_RD,
     OB_RH,
@@ -475,7 +475,7 @@ def reset_env(i: int, fstate, istate, obstacles, scratch, outputs, params, obs) 
     write_observation(i, fstate, istate, obstacles, scratch, outputs, params, obs)
 
 
-@jit
+@jit_entry
 def reset_episode(
     i, spec, fixed, fstate, istate, obstacles, scratch, rng, outputs, params, obs
 ) -> int:
@@ -827,7 +827,7 @@ def advance(i, u_h, omega_command, fstate, istate, obstacles, scratch, rng, outp
     write_observation(i, fstate, istate, obstacles, scratch, outputs, params, obs)
 
 
-@jit
+@jit_entry
 def step_env(
     i, action, fstate, istate, obstacles, history, scratch, work, rng, outputs, params, obs
 ):
@@ -913,7 +913,7 @@ def _step_batch(
 #: The serial one avoids thread start-up for small batches and when other processes hold the
 #: cores, where waiting for a descheduled worker thread costs more than the work.
 step_batch = jit_parallel(_step_batch)
-step_batch_serial = jit(_step_batch)
+step_batch_serial = jit_entry(_step_batch)
 
 
 def allocate(
