@@ -1,31 +1,148 @@
-"""Simulated operators for SharedControl-v0 (they produce joystick actions from observations)."""
+"""Simulated operators for SharedControl-v0 (they produce joystick actions from observations).
+
+Every operator acts on one observation (d,) or a batch (N, d) and returns (1,) or (N, 1)
+deflections in [-1, 1] (:class:`~agents.base.BaseOperator`). Build one by name with
+:func:`make_operator`; the names are the keys of :data:`OPERATORS`. Operators that need U_h or
+dt take them as keywords ``u_h_max`` and ``dt`` with the env's defaults (2 rad/s, 0.05 s).
+"""
 
 from __future__ import annotations
 
-from agents.base import BaseOperator, Operator
-from agents.scripted import GoalSeeking, Idle, WorstCaseAdversary
+import inspect
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
-#: Operators by the name the scripts accept; each factory takes keyword arguments.
-OPERATORS = {
-    "idle": Idle,
-    "goal-seeking": GoalSeeking,
-    "worst-case": WorstCaseAdversary,
+from agents.adversaries import BangBang, Mirror, PersistentTurn, RandomOperator, TowardObstacle
+from agents.base import BaseOperator, Operator, StatefulOperator, Wrapper
+from agents.corruptions import (
+    Attention,
+    Delayed,
+    JoystickShaping,
+    Laggy,
+    Noisy,
+    Tremor,
+    TremorAliasingWarning,
+)
+from agents.human import FajenWarren, Waypoints
+from agents.scripted import Crossover, GoalSeeking, Idle, WorstCaseAdversary
+
+#: Folder of the PPO surrogates shipped with the package (``<name>.zip`` + ``<name>.json``).
+MODELS_DIR = Path(__file__).resolve().parent / "models"
+
+#: The shipped PPO surrogates: operator name -> model file stem in :data:`MODELS_DIR`.
+PPO_MODELS = {
+    "ppo-cooperative": "ppo-cooperative",
+    "ppo-filter-aware": "ppo-filter-aware",
+    "ppo-adversary": "ppo-adversary",
+    "ppo-adversary-natural": "ppo-adversary-natural",
 }
 
 
-def make_operator(name: str, **kwargs) -> Operator:
-    """An operator by name (see :data:`OPERATORS`)."""
+def _ppo(stem: str) -> Callable[..., BaseOperator]:
+    def factory(path: str | Path | None = None, **kwargs: Any) -> BaseOperator:
+        from agents.sb3 import PPOOperator
+
+        return PPOOperator(MODELS_DIR / f"{stem}.zip" if path is None else path, **kwargs)
+
+    factory.__doc__ = f"The shipped PPO surrogate {stem!r} (agents/models/{stem}.zip)."
+    return factory
+
+
+def _wrapping(cls: type[Wrapper]) -> Callable[..., BaseOperator]:
+    takes_dt = "dt" in inspect.signature(cls.__init__).parameters
+
+    def factory(
+        inner: str | BaseOperator = "goal-seeking",
+        inner_kwargs: dict[str, Any] | None = None,
+        u_h_max: float | None = None,
+        dt: float | None = None,
+        **kwargs: Any,
+    ) -> BaseOperator:
+        if isinstance(inner, str):
+            env = {k: v for k, v in (("u_h_max", u_h_max), ("dt", dt)) if v is not None}
+            inner = make_operator(inner, **env, **(inner_kwargs or {}))
+        if takes_dt and dt is not None:
+            kwargs["dt"] = dt
+        return cls(inner, **kwargs)
+
+    factory.__doc__ = (
+        f"{cls.__name__} around ``inner`` (an operator or a name, default 'goal-seeking'; "
+        "``inner_kwargs`` build a named one; ``u_h_max`` and ``dt`` reach both)."
+    )
+    return factory
+
+
+#: Operators by the name the scripts accept; each factory takes keyword arguments.
+OPERATORS: dict[str, Callable[..., Any]] = {
+    # Competent operators
+    "idle": Idle,
+    "goal-seeking": GoalSeeking,
+    "crossover": Crossover,
+    "waypoints": Waypoints,
+    "fajen-warren": FajenWarren,
+    # Input devices
+    "joystick": _wrapping(JoystickShaping),
+    # Corruptions (wrappers; ``inner`` defaults to goal-seeking)
+    "noisy": _wrapping(Noisy),
+    "laggy": _wrapping(Laggy),
+    "delayed": _wrapping(Delayed),
+    "attention": _wrapping(Attention),
+    "tremor": _wrapping(Tremor),
+    # Adversaries
+    "worst-case": WorstCaseAdversary,
+    "persistent-turn": PersistentTurn,
+    "toward-obstacle": TowardObstacle,
+    "bang-bang": BangBang,
+    "mirror": _wrapping(Mirror),
+    "random": RandomOperator,
+    # PPO surrogates (need the ``rl`` extra)
+    **{name: _ppo(stem) for name, stem in PPO_MODELS.items()},
+}
+
+
+def make_operator(name: str, **kwargs: Any) -> Operator:
+    """An operator by name (see :data:`OPERATORS`); keyword arguments go to its factory.
+
+    The env's ``u_h_max`` and ``dt`` may be passed to any operator: they are dropped for those
+    that do not take them.
+    """
     if name not in OPERATORS:
         raise ValueError(f"operator={name!r} is invalid: known operators are {sorted(OPERATORS)}")
-    return OPERATORS[name](**kwargs)
+    factory = OPERATORS[name]
+    target = factory.__init__ if inspect.isclass(factory) else factory
+    accepted = inspect.signature(target).parameters
+    for key in ("u_h_max", "dt"):
+        if key in kwargs and key not in accepted:
+            kwargs.pop(key)
+    return factory(**kwargs)
 
 
 __all__ = [
+    "MODELS_DIR",
     "OPERATORS",
+    "PPO_MODELS",
+    "Attention",
+    "BangBang",
     "BaseOperator",
+    "Crossover",
+    "Delayed",
+    "FajenWarren",
     "GoalSeeking",
     "Idle",
+    "JoystickShaping",
+    "Laggy",
+    "Mirror",
+    "Noisy",
     "Operator",
+    "PersistentTurn",
+    "RandomOperator",
+    "StatefulOperator",
+    "TowardObstacle",
+    "Tremor",
+    "TremorAliasingWarning",
+    "Waypoints",
     "WorstCaseAdversary",
+    "Wrapper",
     "make_operator",
 ]

@@ -7,6 +7,7 @@ stable-baselines3's ``predict`` does, and return actions of shape (1,) or (N, 1)
 
 from __future__ import annotations
 
+import zlib
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -56,6 +57,115 @@ class BaseOperator:
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         """stable-baselines3's signature: returns ``(action, state)``."""
         return self.act(obs, None), state
+
+
+def env_generators(
+    seed: int | None, n: int, parent: np.random.Generator, salt: int = 0
+) -> list[np.random.Generator]:
+    """One random stream per env: env i of a batch seeded s draws like a single operator seeded
+    s + i (the vector env's convention). ``salt`` separates the streams of operators sharing a
+    seed (a wrapper and the operator it wraps). Unseeded operators draw them from ``parent``."""
+    if seed is None:
+        return [np.random.default_rng(int(parent.integers(0, 2**63))) for _ in range(n)]
+    return [np.random.default_rng([salt, seed + i]) for i in range(n)]
+
+
+class StatefulOperator(BaseOperator):
+    """An operator with memory kept per env, so a batch of N envs is N independent operators.
+
+    How an episode start is detected, per env:
+
+    * the first call after construction or :meth:`reset` starts every env (and a call with a
+      batch size other than the last one does too);
+    * otherwise env i starts an episode when ``info["t"][i] == 0``: the env's clock is 0 in the
+      observation returned by ``reset`` and in the one returned when a vector env autoresets
+      (NEXT_STEP: the step after the end; SAME_STEP: the ending step itself). Without ``t`` in
+      ``info`` (``info=None``) only the first rule applies.
+
+    Subclasses implement :meth:`start_episodes` (reset the state of the masked envs) and
+    :meth:`step_batch` (actions from the current state). Random streams: ``self.rngs[i]`` is env
+    i's generator (see :func:`env_generators`); they are reseeded only by :meth:`reset`.
+    """
+
+    def __init__(self, seed: int | None = None) -> None:
+        super().__init__(seed)
+        self.seed_value = seed
+        self.n_envs: int | None = None
+        self.rngs: list[np.random.Generator] = []
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        if seed is not None:
+            self.seed_value = seed
+        self.n_envs = None
+
+    def episode_starts(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """Mask (N,) of the envs whose episode starts at this observation."""
+        n = obs.shape[0]
+        if self.n_envs != n:
+            self.n_envs = n
+            salt = zlib.crc32(type(self).__name__.encode())
+            self.rngs = env_generators(self.seed_value, n, self.rng, salt)
+            self.allocate(n)
+            return np.ones(n, dtype=bool)
+        t = info.get("t") if info else None
+        if t is None:
+            return np.zeros(n, dtype=bool)
+        return np.asarray(t, dtype=np.float64).reshape(n) == 0.0
+
+    def allocate(self, n: int) -> None:
+        """Create the per-env state arrays for a batch of n envs."""
+
+    def start_episodes(self, mask: np.ndarray, obs: np.ndarray, info: dict[str, Any]) -> None:
+        """Reset the state of the envs in ``mask`` at the first observation of an episode."""
+
+    def step_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """Actions (N,) from the current state (episode starts already handled)."""
+        raise NotImplementedError
+
+    def act_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        starts = self.episode_starts(obs, info)
+        if starts.any():
+            self.start_episodes(starts, obs, info)
+        return self.step_batch(obs, info)
+
+
+class Wrapper(StatefulOperator):
+    """An operator that transforms another one's actions (or what it sees).
+
+    Args:
+        inner: the wrapped operator (any object with ``act_batch(obs, info)``).
+        seed: seed of this wrapper's own randomness (the inner operator keeps its own).
+    """
+
+    def __init__(self, inner: BaseOperator, seed: int | None = None) -> None:
+        super().__init__(seed)
+        if not hasattr(inner, "act_batch"):
+            raise ValueError(f"inner={inner!r} is invalid: it has no act_batch(obs, info)")
+        self.inner = inner
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        self.inner.reset(seed)
+
+    def inner_actions(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """The wrapped operator's deflections (N,), clipped to [-1, 1]."""
+        actions = np.asarray(self.inner.act_batch(obs, info), dtype=np.float64)
+        return np.clip(actions.reshape(obs.shape[0]), -1.0, 1.0)
+
+
+def check_dt(dt: float) -> float:
+    """The control period as a float; ValueError naming dt unless finite and > 0."""
+    if not isinstance(dt, (int, float)) or not np.isfinite(dt) or dt <= 0:
+        raise ValueError(f"dt={dt!r} is invalid: must be a finite number > 0 (s)")
+    return float(dt)
+
+
+def check_range(name: str, value: float, low: float, high: float) -> float:
+    """``value`` as a float; ValueError naming it unless low <= value <= high (and finite)."""
+    if not isinstance(value, (int, float)) or not np.isfinite(value) or not low <= value <= high:
+        raise ValueError(f"{name}={value!r} is invalid: must lie in [{low}, {high}]")
+    return float(value)
 
 
 def batch_info_of(info: dict[str, Any] | None, single: bool, n: int) -> dict[str, Any]:

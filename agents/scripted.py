@@ -7,7 +7,14 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import BaseOperator, heading, obstacle_slot
+from agents.base import (
+    BaseOperator,
+    StatefulOperator,
+    check_dt,
+    check_range,
+    heading,
+    obstacle_slot,
+)
 from shared_env.field import desired_heading, wrap_angle
 
 
@@ -18,26 +25,67 @@ class Idle(BaseOperator):
         return np.zeros(obs.shape[0])
 
 
-class GoalSeeking(BaseOperator):
+class GoalSeeking(StatefulOperator):
     """Proportional heading control toward the operator's own target, blind to obstacles.
 
-    a = clip(gain * bearing / U_h, -1, 1), bearing the target's bearing in the robot frame
-    (observation index 6).
+    a = clip(gain * bearing(t - tau) / U_h, -1, 1), bearing the target's bearing in the robot
+    frame (observation index 6) and tau the reaction delay. With tau > 0 this is the crossover
+    model of manual control (McRuer & Jex, IEEE Trans. Human Factors in Electronics, 1967):
+    a human closing a loop behaves like a gain with a pure delay near the crossover frequency,
+    tau of about 0.1-0.3 s. The delay is ``round(tau / dt)`` control periods; until that much of
+    the episode has passed the operator acts on the episode's first bearing.
 
     Args:
         gain: proportional gain (rad/s of u_h per rad of bearing).
         u_h_max: U_h of the env (rad/s), to turn the rate into a deflection.
+        reaction_delay: tau (s), >= 0.
+        dt: the env's control period (s), used for the delay.
     """
 
-    def __init__(self, gain: float = 2.0, u_h_max: float = 2.0, seed: int | None = None) -> None:
+    def __init__(
+        self,
+        gain: float = 2.0,
+        u_h_max: float = 2.0,
+        reaction_delay: float = 0.0,
+        dt: float = 0.05,
+        seed: int | None = None,
+    ) -> None:
         super().__init__(seed)
         if gain <= 0 or u_h_max <= 0:
             raise ValueError(f"gain={gain!r}, u_h_max={u_h_max!r} are invalid: must be > 0")
         self.gain = gain
         self.u_h_max = u_h_max
+        self.reaction_delay = check_range("reaction_delay", reaction_delay, 0.0, math.inf)
+        self.dt = check_dt(dt)
+        self.delay_steps = int(round(self.reaction_delay / self.dt))
+        self.cursor = 0
 
-    def act_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
-        return self.gain * obs[:, 6] / self.u_h_max
+    def allocate(self, n: int) -> None:
+        self.bearings = np.zeros((self.delay_steps + 1, n))
+
+    def start_episodes(self, mask: np.ndarray, obs: np.ndarray, info: dict[str, Any]) -> None:
+        self.bearings[:, mask] = obs[mask, 6]
+
+    def step_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        slots = self.delay_steps + 1
+        self.bearings[self.cursor % slots] = obs[:, 6]
+        seen = self.bearings[(self.cursor - self.delay_steps) % slots]
+        self.cursor += 1
+        return self.gain * seen / self.u_h_max
+
+
+class Crossover(GoalSeeking):
+    """:class:`GoalSeeking` with a human reaction delay, by default 0.2 s (crossover model)."""
+
+    def __init__(
+        self,
+        gain: float = 2.0,
+        u_h_max: float = 2.0,
+        reaction_delay: float = 0.2,
+        dt: float = 0.05,
+        seed: int | None = None,
+    ) -> None:
+        super().__init__(gain, u_h_max, reaction_delay, dt, seed)
 
 
 class WorstCaseAdversary(BaseOperator):

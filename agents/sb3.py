@@ -1,0 +1,215 @@
+"""stable-baselines3 on the batched SharedControl-v0, and trained SB3 models as operators.
+
+:class:`SB3VecEnv` lets SB3 train on :class:`~shared_env.vector.SharedControlVectorEnv`
+directly (SB3 does not take a gymnasium ``VectorEnv``). SB3's ``VecEnv`` contract is that an env
+that ends is reset within the same step, the returned observation is the new episode's first
+one, and the last observation of the ended episode is in ``infos[i]["terminal_observation"]``
+with ``infos[i]["TimeLimit.truncated"]`` telling truncation from termination. That is gymnasium's
+SAME_STEP autoreset, so the adapter always builds the vector env in that mode.
+
+``infos`` is a list of N dicts. To keep the per-step cost low, an env that did not end gets an
+empty dict; an env that ended gets ``terminal_observation``, ``TimeLimit.truncated``,
+``is_success`` (SB3 logs its mean as ``rollout/success_rate``), ``collision`` and ``episode``
+(``{"r": return, "l": length, "t": wall time}``, what SB3's ``Monitor`` writes, so
+``rollout/ep_rew_mean`` is logged without a Monitor wrapper). ``full_info=True`` adds the env's
+whole final info dict.
+
+Importing this module needs the ``rl`` extra (stable-baselines3 and torch).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+
+from agents.base import BaseOperator
+from shared_env.config import EnvConfig
+from shared_env.filters import SafetyFilter
+from shared_env.scenarios import Scenario
+from shared_env.vector import SharedControlVectorEnv
+
+#: A reference operator's actions for a batch: (obs (N, d), info) -> (N,).
+ReferencePolicy = Callable[[np.ndarray, dict[str, Any]], np.ndarray]
+
+
+class SB3VecEnv(VecEnv):
+    """SB3 ``VecEnv`` over one :class:`SharedControlVectorEnv` in SAME_STEP autoreset mode.
+
+    Args:
+        num_envs: number of environments stepped together.
+        scenario, filter, config, reward: as for :class:`SharedControlVectorEnv`.
+        seed: base seed; env i is seeded ``seed + i`` at the first reset (SB3's ``seed()``
+            overrides it for the next reset).
+        reference: optional competent operator (any object with ``act_batch(obs, info)``) for
+            the naturalness term below.
+        naturalness: weight w >= 0 of the term ``- w (a - a_ref)^2 dt`` added to the reward,
+            where a is the agent's deflection and a_ref the reference operator's on the same
+            observation (the "natural" adversary of RIGID, He et al. CoRL 2023: it pays for
+            straying from what a competent operator would do). 0 disables it.
+        full_info: also put the env's whole final info in the info of an env that ended.
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 16,
+        scenario: str | Scenario = "paper-room",
+        filter: str | SafetyFilter = "harmonic",  # noqa: A002 - the env's keyword
+        config: EnvConfig | Mapping[str, Any] | None = None,
+        reward: str | Callable[[dict[str, Any]], float] | None = None,
+        seed: int | None = 0,
+        reference: BaseOperator | None = None,
+        naturalness: float = 0.0,
+        full_info: bool = False,
+    ) -> None:
+        if not np.isfinite(naturalness) or naturalness < 0:
+            raise ValueError(f"naturalness={naturalness!r} is invalid: must be finite and >= 0")
+        if naturalness > 0 and reference is None:
+            raise ValueError("naturalness > 0 needs a reference operator (reference=None given)")
+        self.env = SharedControlVectorEnv(
+            num_envs,
+            scenario=scenario,
+            filter=filter,
+            config=config,
+            reward=reward,
+            autoreset_mode="SameStep",
+        )
+        super().__init__(num_envs, self.env.single_observation_space, self.env.single_action_space)
+        self.reference = reference
+        self.naturalness = float(naturalness)
+        self.full_info = full_info
+        self.dt = self.env.config.dt
+        self._base_seed = seed
+        self._actions = np.zeros((num_envs, 1))
+        self._obs: np.ndarray | None = None
+        self._info: dict[str, Any] = {}
+        self._returns = np.zeros(num_envs)
+        self._lengths = np.zeros(num_envs, dtype=np.int64)
+        self._start_time = time.perf_counter()
+
+    # --- the VecEnv contract ----------------------------------------------------------------
+    def reset(self) -> np.ndarray:
+        seeds: Sequence[int | None] = self._seeds
+        if all(s is None for s in seeds) and self._base_seed is not None:
+            seeds = [self._base_seed + i for i in range(self.num_envs)]
+            self._base_seed = None
+        self._obs, self._info = self.env.reset(seed=list(seeds))
+        self._reset_seeds()
+        self._reset_options()
+        self._returns[:] = 0.0
+        self._lengths[:] = 0
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        return self._obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 1)
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        actions = np.clip(self._actions, -1.0, 1.0)
+        penalty = None
+        if self.naturalness > 0 and self._obs is not None:
+            reference = np.asarray(
+                self.reference.act_batch(self._obs.astype(np.float64), self._info)
+            )
+            gap = actions[:, 0] - np.clip(reference, -1.0, 1.0)
+            penalty = self.naturalness * gap * gap * self.dt
+        obs, rewards, terminated, truncated, info = self.env.step(actions)
+        rewards = rewards.astype(np.float32)
+        if penalty is not None:
+            rewards -= penalty.astype(np.float32)
+        dones = terminated | truncated
+        self._returns += rewards
+        self._lengths += 1
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if dones.any():
+            final = info["final_info"]
+            elapsed = round(time.perf_counter() - self._start_time, 6)
+            for i in np.flatnonzero(dones):
+                entry: dict[str, Any] = {
+                    "terminal_observation": info["final_obs"][i],
+                    "TimeLimit.truncated": bool(truncated[i] and not terminated[i]),
+                    "is_success": bool(final["success"][i]),
+                    "collision": bool(final["collision"][i]),
+                    "episode": {
+                        "r": float(self._returns[i]),
+                        "l": int(self._lengths[i]),
+                        "t": elapsed,
+                    },
+                }
+                if self.full_info:
+                    entry["final_info"] = self.env.state.info(int(i), final=True)
+                infos[i] = entry
+            self._returns[dones] = 0.0
+            self._lengths[dones] = 0
+        self._obs, self._info = obs, info
+        return obs, rewards, dones, infos
+
+    def close(self) -> None:
+        self.env.close()
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        value = getattr(self.env, attr_name)
+        return [value for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        setattr(self.env, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs
+    ) -> list[Any]:
+        method = getattr(self.env, method_name)
+        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(
+        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
+    ) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [None for _ in range(self.num_envs)]
+
+
+class PPOOperator(BaseOperator):
+    """A saved stable-baselines3 policy acting through the operator interface.
+
+    Args:
+        path: the model's ``.zip`` (as written by ``model.save``).
+        deterministic: act with the policy's mean (True) or sample from it.
+        seed: seeds torch's sampling when ``deterministic`` is False.
+        algorithm: "PPO" (the default), "A2C" or "SAC": the SB3 class that saved the model.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        deterministic: bool = True,
+        seed: int | None = None,
+        algorithm: str = "PPO",
+    ) -> None:
+        super().__init__(seed)
+        import stable_baselines3 as sb3
+
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"path={str(path)!r} is invalid: no such model file")
+        if algorithm not in ("PPO", "A2C", "SAC"):
+            raise ValueError(f"algorithm={algorithm!r} is invalid: choose PPO, A2C or SAC")
+        self.path = path
+        self.deterministic = deterministic
+        self.model = getattr(sb3, algorithm).load(str(path), device="cpu")
+        if seed is not None:
+            self.model.set_random_seed(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        if seed is not None:
+            self.model.set_random_seed(seed)
+
+    def act_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        actions, _ = self.model.predict(obs.astype(np.float32), deterministic=self.deterministic)
+        return np.asarray(actions, dtype=np.float64).reshape(obs.shape[0])
