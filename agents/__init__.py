@@ -31,9 +31,12 @@ from agents.scripted import Crossover, GoalSeeking, Idle, WorstCaseAdversary
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 
 #: The shipped PPO surrogates: operator name -> model file stem in :data:`MODELS_DIR`.
+#: ``ppo-filter-reliant`` is trained like ``ppo-filter-aware`` but with no intervention
+#: penalty: the surrogate that learns to lean on the filter.
 PPO_MODELS = {
     "ppo-cooperative": "ppo-cooperative",
     "ppo-filter-aware": "ppo-filter-aware",
+    "ppo-filter-reliant": "ppo-filter-reliant",
     "ppo-adversary": "ppo-adversary",
     "ppo-adversary-natural": "ppo-adversary-natural",
 }

@@ -76,7 +76,8 @@ class StatefulOperator(BaseOperator):
     How an episode start is detected, per env:
 
     * the first call after construction or :meth:`reset` starts every env (and a call with a
-      batch size other than the last one does too);
+      batch size other than the last one does too); ``reset(seed)`` also reseeds the random
+      streams, ``reset()`` keeps drawing from them;
     * otherwise env i starts an episode when ``info["t"][i] == 0``: the env's clock is 0 in the
       observation returned by ``reset`` and in the one returned when a vector env autoresets
       (NEXT_STEP: the step after the end; SAME_STEP: the ending step itself). Without ``t`` in
@@ -92,12 +93,15 @@ class StatefulOperator(BaseOperator):
         self.seed_value = seed
         self.n_envs: int | None = None
         self.rngs: list[np.random.Generator] = []
+        self._restart = True
 
     def reset(self, seed: int | None = None) -> None:
+        """Start every env afresh at the next call; a seed also reseeds the random streams."""
         super().reset(seed)
         if seed is not None:
             self.seed_value = seed
-        self.n_envs = None
+            self.n_envs = None
+        self._restart = True
 
     def episode_starts(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         """Mask (N,) of the envs whose episode starts at this observation."""
@@ -106,6 +110,9 @@ class StatefulOperator(BaseOperator):
             self.n_envs = n
             salt = zlib.crc32(type(self).__name__.encode())
             self.rngs = env_generators(self.seed_value, n, self.rng, salt)
+            self._restart = True
+        if self._restart:
+            self._restart = False
             self.allocate(n)
             return np.ones(n, dtype=bool)
         t = info.get("t") if info else None

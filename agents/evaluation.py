@@ -87,3 +87,74 @@ def evaluate(
     result["mean_intervention"] = intervention_total / max(steps_total, 1)
     result["mean_k_s"] = k_s_total / max(steps_total, 1)
     return result
+
+
+#: k_a2 values of the adversary rows: below and above U_h / 2 = 1 (Eq. 23 asks k_a2 > U_h/2).
+K_A2_BELOW, K_A2_ABOVE = 0.8, 1.2
+
+
+def conditions(adversarial: bool) -> list[tuple[str, str, dict[str, Any]]]:
+    """(label, filter, config overrides) an operator is evaluated under.
+
+    Every operator: the filter OFF and ON (default gains). Adversaries also: the filter ON with
+    k_a2 below U_h / 2 (guarantees voided, checked with ``guarantees="ignore"``).
+    """
+    rows = [
+        ("filter off", "none", {"guarantees": "ignore"}),
+        (f"filter on, k_a2={K_A2_ABOVE}", "harmonic", {"guarantees": "ignore", "k_a2": K_A2_ABOVE}),
+    ]
+    if adversarial:
+        rows.append(
+            (
+                f"filter on, k_a2={K_A2_BELOW}",
+                "harmonic",
+                {"guarantees": "ignore", "k_a2": K_A2_BELOW},
+            )
+        )
+    return rows
+
+
+def evaluation_rows(
+    operators: Mapping[str, tuple[Any, bool]],
+    episodes: int = 200,
+    seed: int = 100_000,
+    scenario: str = "paper-room",
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """Outcome rates of each operator under :func:`conditions`, plus the lean-on-the-filter gap.
+
+    ``operators`` maps a name to (operator, adversarial). The gap of a row is the operator's
+    success with the filter ON (default gains) minus its success with the filter OFF: how much
+    of its success it owes to the filter. Seeds ``seed .. seed + episodes - 1`` are the same
+    episodes for every operator and condition.
+    """
+    from tqdm.auto import tqdm
+
+    jobs = [
+        (name, op, label, filter_name, config)
+        for name, (op, adversarial) in operators.items()
+        for label, filter_name, config in conditions(adversarial)
+    ]
+    rows: list[dict[str, Any]] = []
+    for name, op, label, filter_name, config in tqdm(jobs, disable=not progress, desc="evaluate"):
+        result = evaluate(
+            op, episodes, seed=seed, scenario=scenario, filter=filter_name, config=config
+        )
+        rows.append({"operator": name, "condition": label, **result})
+    by_key = {(r["operator"], r["condition"]): r for r in rows}
+    for row in rows:
+        off = by_key[(row["operator"], "filter off")]["success"]
+        on = by_key[(row["operator"], f"filter on, k_a2={K_A2_ABOVE}")]["success"]
+        row["lean_on_filter_gap"] = on - off
+    return rows
+
+
+def markdown_table(rows: list[dict[str, Any]], columns: list[str]) -> str:
+    """Rows as a GitHub Markdown table (floats to 3 decimals)."""
+
+    def cell(value: Any) -> str:
+        return f"{value:.3f}" if isinstance(value, float) else str(value)
+
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(cell(row[c]) for c in columns) + " |" for row in rows]
+    return "\n".join(lines) + "\n"

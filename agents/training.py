@@ -66,7 +66,7 @@ class TrainSpec:
     total_steps: int = 300_000
     num_envs: int = 16
     seed: int = 0
-    intervention: float = 1.0
+    intervention: float = 0.1
     naturalness: float = 0.0
     config: dict[str, Any] = field(default_factory=dict)
     net_arch: tuple[int, ...] = (64, 64)
@@ -75,7 +75,7 @@ class TrainSpec:
         default_factory=lambda: {
             "n_steps": 256,
             "batch_size": 1024,
-            "n_epochs": 5,
+            "n_epochs": 10,
             "learning_rate": 3e-4,
             "gamma": 0.99,
             "gae_lambda": 0.95,
@@ -190,7 +190,9 @@ def train(
         tensorboard_log=None if tensorboard is None else str(tensorboard),
         **ppo_kwargs,
     )
-    callbacks = [ProgressBar(spec.total_steps, name)] if progress else []
+    rollout = int(ppo_kwargs.get("n_steps", 2048)) * spec.num_envs
+    planned = -(-spec.total_steps // rollout) * rollout  # learn() runs whole rollouts
+    callbacks = [ProgressBar(planned, name)] if progress else []
     wall0, cpu0 = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=spec.total_steps, callback=callbacks, tb_log_name=name)
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0

@@ -38,7 +38,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--num-envs", type=int, default=16, help="parallel envs in the batch")
     parser.add_argument("--seed", type=int, default=0, help="seed of the envs and of PPO")
     parser.add_argument(
-        "--intervention", type=float, default=1.0, help="intervention penalty (filter-aware)"
+        "--intervention", type=float, default=0.1, help="intervention penalty (filter-aware)"
     )
     parser.add_argument(
         "--naturalness", type=float, default=0.0, help="naturalness weight (adversary)"

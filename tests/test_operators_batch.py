@@ -1,0 +1,175 @@
+"""Batches of operators: N envs are N independent operators; same seed, same actions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import agents
+from agents import OPERATORS, JoystickShaping, Noisy, make_operator
+from agents.base import BaseOperator
+from shared_env.env import SharedControlEnv
+from shared_env.vector import SharedControlVectorEnv
+
+CONFIG = {"guarantees": "ignore"}
+#: Operators without randomness or memory issues that need extra arguments.
+NEEDS_ARGUMENTS = {"waypoints": {"points": [(2.0, 2.0), (3.0, 3.0)]}}
+STOCHASTIC_OR_STATEFUL = [
+    ("noisy", {"eps": 0.5}),
+    ("laggy", {"p": 0.3}),
+    ("delayed", {"tau": 0.15}),
+    ("attention", {"lapse_rate": 1.0, "recovery_rate": 1.0}),
+    ("tremor", {"frequency": 5.0, "amplitude": 0.3}),
+    ("joystick", {"tau": 0.2, "expo": 0.3, "levels": 10}),
+    ("random", {}),
+    ("fajen-warren", {}),
+    ("crossover", {}),
+    ("persistent-turn", {}),
+    ("bang-bang", {"frequency": 2.0}),
+    ("waypoints", NEEDS_ARGUMENTS["waypoints"]),
+]
+
+
+def build(name: str, seed: int | None = None, **kwargs) -> BaseOperator:
+    kwargs = {**NEEDS_ARGUMENTS.get(name, {}), **kwargs}
+    if seed is not None:
+        kwargs["seed"] = seed
+    return make_operator(name, **kwargs)
+
+
+@pytest.mark.parametrize("name, kwargs", STOCHASTIC_OR_STATEFUL)
+def test_batch_of_n_equals_n_single_operators(name, kwargs):
+    """Env i of a vector env seeded s with a batched operator seeded s acts like a single env
+    seeded s + i with a single operator seeded s + i (up to each env's first episode end)."""
+    n, seed, steps = 3, 11, 150
+    vector = SharedControlVectorEnv(n, filter="harmonic", config=CONFIG)
+    batched = build(name, seed, **kwargs)
+    obs, info = vector.reset(seed=seed)
+    batch_actions, alive = [], np.ones(n, dtype=bool)
+    alive_history = []
+    for _ in range(steps):
+        actions = batched.act(obs, info)
+        batch_actions.append(actions[:, 0].copy())
+        alive_history.append(alive.copy())
+        obs, _, terminated, truncated, info = vector.step(actions)
+        alive &= ~(terminated | truncated)
+    batch_actions = np.array(batch_actions)
+    alive_history = np.array(alive_history)
+    for i in range(n):
+        env = SharedControlEnv(filter="harmonic", config=CONFIG)
+        single = build(name, seed + i, **kwargs)
+        obs, info = env.reset(seed=seed + i)
+        for k in range(steps):
+            if not alive_history[k, i]:
+                break
+            action = single.act(obs, info)
+            assert action.shape == (1,)
+            assert action[0] == batch_actions[k, i], (name, i, k)
+            obs, _, terminated, truncated, info = env.step(action)
+
+
+@pytest.mark.parametrize("name, kwargs", STOCHASTIC_OR_STATEFUL)
+def test_same_seed_same_actions(name, kwargs):
+    def actions_of(seed):
+        env = SharedControlVectorEnv(4, config=CONFIG)
+        op = build(name, seed, **kwargs)
+        obs, info = env.reset(seed=3)
+        out = []
+        for _ in range(300):
+            actions = op.act(obs, info)
+            out.append(actions.copy())
+            obs, _, _, _, info = env.step(actions)
+        return np.array(out)
+
+    first = actions_of(5)
+    np.testing.assert_array_equal(first, actions_of(5))
+    if name in ("noisy", "random", "laggy", "attention", "tremor"):
+        assert not np.array_equal(first, actions_of(6))
+
+
+def test_reset_with_a_seed_replays_the_episode():
+    env = SharedControlEnv(config=CONFIG)
+    op = Noisy(agents.GoalSeeking(), eps=0.5, seed=0)
+
+    def episode():
+        obs, info = env.reset(seed=2)
+        op.reset(seed=9)
+        actions = []
+        for _ in range(100):
+            action = op.act(obs, info)
+            actions.append(float(action[0]))
+            obs, _, terminated, truncated, info = env.step(action)
+            if terminated or truncated:
+                break
+        return actions
+
+    assert episode() == episode()
+
+
+def test_autoreset_restarts_the_state_of_that_env_only():
+    """A vector env in NEXT_STEP mode: the env that ended restarts its operator state at the
+    observation with t == 0, the others carry on."""
+    env = SharedControlVectorEnv(2, config={**CONFIG, "max_steps": 30})
+    op = make_operator("bang-bang", frequency=1.0)
+    obs, info = env.reset(seed=0)
+    actions = []
+    for _ in range(45):
+        a = op.act(obs, info)
+        actions.append(a[:, 0].copy())
+        obs, _, _, _, info = env.step(a)
+    actions = np.array(actions)
+    # Both envs truncate at their 30th step; the next step is the reset step (its action is
+    # ignored) and returns the t == 0 observation, so the square wave restarts at action 31.
+    np.testing.assert_array_equal(actions[20:31], -1.0)
+    np.testing.assert_array_equal(actions[31:41], 1.0)
+    np.testing.assert_array_equal(actions[41:45], -1.0)
+
+
+@pytest.mark.parametrize("name", sorted(n for n in OPERATORS if not n.startswith("ppo-")))
+def test_every_operator_builds_by_name_and_acts_on_batches(name):
+    op = build(name, u_h_max=2.0, dt=0.05)
+    env = SharedControlVectorEnv(5, config=CONFIG)
+    obs, info = env.reset(seed=0)
+    for _ in range(20):
+        actions = op.act(obs, info)
+        assert actions.shape == (5, 1) and actions.dtype == np.float32
+        assert np.all(np.abs(actions) <= 1)
+        obs, _, _, _, info = env.step(actions)
+
+
+def test_unknown_operator_name_raises():
+    with pytest.raises(ValueError, match="operator='nobody'"):
+        make_operator("nobody")
+
+
+def test_wrappers_by_name_pass_env_settings_to_the_inner_operator():
+    op = make_operator("noisy", inner="crossover", u_h_max=3.0, dt=0.1, eps=0.2)
+    assert op.inner.u_h_max == 3.0 and op.inner.dt == 0.1 and op.eps == 0.2
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    x=st.lists(st.floats(-3, 3), min_size=1, max_size=8),
+    dead_zone=st.floats(0, 0.9),
+    expo=st.floats(0, 1),
+)
+def test_joystick_shape_is_odd_monotone_and_in_range(x, dead_zone, expo):
+    op = JoystickShaping(agents.Idle(), dead_zone=dead_zone, expo=expo)
+    values = np.clip(np.sort(np.asarray(x)), -1, 1)
+    shaped = op.shape(values)
+    assert np.all(np.abs(shaped) <= 1 + 1e-12)
+    assert np.all(np.diff(shaped) >= -1e-12)
+    np.testing.assert_allclose(op.shape(-values), -shaped, atol=1e-12)
+    np.testing.assert_allclose(op.shape(np.array([1.0, -1.0])), [1.0, -1.0], atol=1e-12)
+
+
+@settings(max_examples=30, deadline=None)
+@given(eps=st.floats(0, 1), seed=st.integers(0, 2**31))
+def test_noisy_actions_stay_in_range(eps, seed):
+    op = Noisy(agents.GoalSeeking(gain=50.0), eps=eps, seed=seed)
+    obs = np.zeros((8, 18))
+    obs[:, 6] = np.linspace(-3, 3, 8)
+    actions = op.act(obs, {"t": np.zeros(8)})
+    assert np.all(np.abs(actions) <= 1)
