@@ -12,7 +12,10 @@ empty dict; an env that ended gets ``terminal_observation``, ``TimeLimit.truncat
 ``is_success`` (SB3 logs its mean as ``rollout/success_rate``), ``collision`` and ``episode``
 (``{"r": return, "l": length, "t": wall time}``, what SB3's ``Monitor`` writes, so
 ``rollout/ep_rew_mean`` is logged without a Monitor wrapper). ``full_info=True`` adds the env's
-whole final info dict.
+whole final info dict. With a built-in reward the adapter steps the vector env's kernel state
+directly and skips building the vector env's batched info dict, which SB3 never reads (a test
+pins the result to SB3's DummyVecEnv over single envs); a reference operator then sees only
+``info["t"]``.
 
 Importing this module needs the ``rl`` extra (stable-baselines3 and torch).
 """
@@ -29,6 +32,8 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from agents.base import BaseOperator
+from shared_env import kernel as K
+from shared_env.batch import validate_actions
 from shared_env.config import EnvConfig
 from shared_env.filters import SafetyFilter
 from shared_env.scenarios import Scenario
@@ -98,7 +103,8 @@ class SB3VecEnv(VecEnv):
         if all(s is None for s in seeds) and self._base_seed is not None:
             seeds = [self._base_seed + i for i in range(self.num_envs)]
             self._base_seed = None
-        self._obs, self._info = self.env.reset(seed=list(seeds))
+        self._obs, info = self.env.reset(seed=list(seeds))
+        self._info = {"t": np.asarray(info["t"]).copy()}
         self._reset_seeds()
         self._reset_options()
         self._returns[:] = 0.0
@@ -118,7 +124,11 @@ class SB3VecEnv(VecEnv):
             )
             gap = actions[:, 0] - np.clip(reference, -1.0, 1.0)
             penalty = self.naturalness * gap * gap * self.dt
-        obs, rewards, terminated, truncated, info = self.env.step(actions)
+        if self.env.reward_fn is None:
+            obs, rewards, terminated, truncated, final_rows = self._step_kernel(actions)
+        else:
+            obs, rewards, terminated, truncated, info = self.env.step(actions)
+            final_rows = self.env.state.final_outputs
         rewards = rewards.astype(np.float32)
         if penalty is not None:
             rewards -= penalty.astype(np.float32)
@@ -127,14 +137,13 @@ class SB3VecEnv(VecEnv):
         self._lengths += 1
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if dones.any():
-            final = info["final_info"]
             elapsed = round(time.perf_counter() - self._start_time, 6)
             for i in np.flatnonzero(dones):
                 entry: dict[str, Any] = {
-                    "terminal_observation": info["final_obs"][i],
+                    "terminal_observation": self.env.state.final_obs[i].copy(),
                     "TimeLimit.truncated": bool(truncated[i] and not terminated[i]),
-                    "is_success": bool(final["success"][i]),
-                    "collision": bool(final["collision"][i]),
+                    "is_success": bool(final_rows[i, K.O_SUCCESS]),
+                    "collision": bool(final_rows[i, K.O_COLLISION]),
                     "episode": {
                         "r": float(self._returns[i]),
                         "l": int(self._lengths[i]),
@@ -146,8 +155,27 @@ class SB3VecEnv(VecEnv):
                 infos[i] = entry
             self._returns[dones] = 0.0
             self._lengths[dones] = 0
-        self._obs, self._info = obs, info
+        self._obs = obs
+        self._info = {"t": self.env.state.outputs[:, K.O_T].copy()}
         return obs, rewards, dones, infos
+
+    def _step_kernel(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One SAME_STEP period straight on the kernel state, without building the vector
+        env's info dict (SB3 needs none of it): what :meth:`SharedControlVectorEnv.step`
+        computes for observations, rewards and flags."""
+        state = self.env.state
+        state.step_all(validate_actions(actions, self.num_envs), True)
+        done = state.done != 0
+        rows = np.where(done[:, None], state.final_outputs, state.outputs)
+        return (
+            state.obs.copy(),
+            rows[:, K.O_REWARD].copy(),
+            rows[:, K.O_TERMINATED] != 0.0,
+            rows[:, K.O_TRUNCATED] != 0.0,
+            state.final_outputs,
+        )
 
     def close(self) -> None:
         self.env.close()

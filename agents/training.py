@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 import stable_baselines3 as sb3
 import torch
@@ -118,15 +119,19 @@ class TrainSpec:
 
 
 def choose_threads(requested: int | None = None) -> int:
-    """Torch threads for PPO: ``requested``, else 1.
+    """Torch threads for PPO: ``requested``, else 1; numba's kernel threads: 1.
 
     The [64, 64] MLPs of these surrogates are far too small for intra-op parallelism to pay;
-    on a 2-core machine one thread was several times faster than torch's default.
+    on a 2-core machine one thread was several times faster than torch's default. The batched
+    env's ``prange`` over 16-64 envs gains nothing from a second thread while torch computes
+    (benchmarks/ppo_speed.py: the same env time, a third more CPU time), so numba is set to
+    one thread for the process as well.
     """
     threads = 1 if requested is None else int(requested)
     if threads < 1:
         raise ValueError(f"threads={requested!r} is invalid: must be >= 1")
     torch.set_num_threads(threads)
+    numba.set_num_threads(1)
     return threads
 
 

@@ -1,12 +1,13 @@
 """How much of SB3 PPO's learn time is env stepping, on SharedControl-v0 and on Pendulum-v1.
 
-In one run, for each env: PPO ([64, 64] MLP, torch threads 1 unless --threads) learns for
+In one run, for each env: PPO ([64, 64] MLP, torch threads 1 unless --threads, numba threads 1) learns for
 --steps environment steps with N parallel envs while the time spent inside the VecEnv's
 ``step_wait`` is counted. Prints wall time, CPU time, env-step time and its share of learn time,
 and the env stepping rate alone (random actions, no learning) for the batched adapter
 (:class:`agents.sb3.SB3VecEnv`) and for SB3's DummyVecEnv over N single SharedControl envs.
 
     python benchmarks/ppo_speed.py --steps 50000 --num-envs 16
+    python benchmarks/ppo_speed.py --steps 100000 --num-envs 64
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
 import shared_env
 from agents.sb3 import SB3VecEnv
+from agents.training import choose_threads
 
 
 class StepTimer(VecEnvWrapper):
@@ -96,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--seed", type=int, default=0, help="seed")
     args = parser.parse_args(argv)
-    torch.set_num_threads(args.threads)
+    choose_threads(args.threads)
     warnings.simplefilter("ignore", shared_env.GuaranteeWarning)
     n = args.num_envs
     config = {"guarantees": "ignore"}

@@ -122,7 +122,8 @@ def test_autoreset_restarts_the_state_of_that_env_only():
     actions = np.array(actions)
     # Both envs truncate at their 30th step; the next step is the reset step (its action is
     # ignored) and returns the t == 0 observation, so the square wave restarts at action 31.
-    np.testing.assert_array_equal(actions[20:31], -1.0)
+    np.testing.assert_array_equal(actions[20:30], 1.0)
+    np.testing.assert_array_equal(actions[30], -1.0)
     np.testing.assert_array_equal(actions[31:41], 1.0)
     np.testing.assert_array_equal(actions[41:45], -1.0)
 
