@@ -1,10 +1,10 @@
 """How much of SB3 PPO's learn time is env stepping, on SharedControl-v0 and on Pendulum-v1.
 
-In one run, for each env: PPO ([64, 64] MLP, torch threads 1 unless --threads, numba threads 1) learns for
---steps environment steps with N parallel envs while the time spent inside the VecEnv's
-``step_wait`` is counted. Prints wall time, CPU time, env-step time and its share of learn time,
-and the env stepping rate alone (random actions, no learning) for the batched adapter
-(:class:`agents.sb3.SB3VecEnv`) and for SB3's DummyVecEnv over N single SharedControl envs.
+In one run, for each env: PPO ([64, 64] MLP, torch threads 1 unless --threads, numba threads
+1) learns for --steps environment steps with N parallel envs while the time spent inside the
+VecEnv's ``step_wait`` is counted. Prints wall time, CPU time, env-step time and its share of
+learn time, and the env stepping rate alone (random actions, no learning) for the batched
+adapter (:class:`agents.sb3.SB3VecEnv`) and for SB3's DummyVecEnv over N single envs.
 
     python benchmarks/ppo_speed.py --steps 50000 --num-envs 16
     python benchmarks/ppo_speed.py --steps 100000 --num-envs 64
