@@ -220,10 +220,10 @@ class Tremor(Wrapper):
     [-1, 1]).
 
     Physiological tremor lies at 8-12 Hz, parkinsonian rest tremor at 4-6 Hz and essential
-    tremor at 4-12 Hz, so f is typically 4-12 Hz. t is the time since the episode started (counted in
-    steps of dt) and phi a phase drawn uniformly per env and episode. At a control period dt
-    the env samples the tremor at 1/dt Hz; when ``f >= 1 / (2 dt)`` (at or above the Nyquist
-    frequency) the sampled tremor aliases to a lower frequency, and a
+    tremor at 4-12 Hz, so f is typically 4-12 Hz. t is the time since the episode started
+    (counted in steps of dt) and phi a phase drawn uniformly per env and episode. At a
+    control period dt the env samples the tremor at 1/dt Hz; when ``f >= 1 / (2 dt)`` (at or
+    above the Nyquist frequency) the sampled tremor aliases to a lower frequency, and a
     :class:`TremorAliasingWarning` says so (at dt = 0.05 s that is any f >= 10 Hz).
 
     Args:
