@@ -25,6 +25,7 @@ from agents.corruptions import (
     TremorAliasingWarning,
 )
 from agents.human import FajenWarren, Waypoints
+from agents.keyboard import KeyboardRamp, KeySchedule
 from agents.scripted import Crossover, GoalSeeking, Idle, WorstCaseAdversary
 
 #: Folder of the PPO surrogates shipped with the package (``<name>.zip`` + ``<name>.json``).
@@ -86,6 +87,7 @@ OPERATORS: dict[str, Callable[..., Any]] = {
     "fajen-warren": FajenWarren,
     # Input devices
     "joystick": _wrapping(JoystickShaping),
+    "keyboard-ramp": KeyboardRamp,
     # Corruptions (wrappers; ``inner`` defaults to goal-seeking)
     "noisy": _wrapping(Noisy),
     "laggy": _wrapping(Laggy),
@@ -122,6 +124,8 @@ def make_operator(name: str, **kwargs: Any) -> Operator:
 
 
 __all__ = [
+    "KeySchedule",
+    "KeyboardRamp",
     "MODELS_DIR",
     "OPERATORS",
     "PPO_MODELS",
