@@ -147,7 +147,9 @@ class SharedControlEnv(gym.Env):
 
     ## Info
 
-    Every step: ``t``, ``u_h``, ``u_a``, ``omega_command`` (before limits), ``omega`` (applied),
+    Every step: ``t``, ``u_h``, ``u_a`` (Eq. 12; it grows like 1/k_s where k_s is tiny near the
+    M_h boundary, while k_s u_a stays bounded), ``omega_command`` (before limits), ``omega``
+    (applied),
     ``k_s``, ``zone`` ("safe", "hysteresis", "danger"), ``active_obstacle`` (-1 if none),
     ``goal_point`` (None until a field has been switched on), ``theta_d``, ``theta_tilde``
     (0 when no field is on, see ``active_obstacle``), ``adversarial``
