@@ -118,6 +118,9 @@ class ControllerConfig:
         goal_clearance: the goal lies at least this far (m) outside every hysteresis disc, so
             the robot does not reach the field's sink while the field is on (Sec. 3.3).
         singular_perturbation: turn rate (rad/s) added near the singular line; 0 disables it.
+            0.5 rad/s takes a robot at v = 0.3 m/s out of the default 2 cm band within about
+            0.15 m of travel, well before the saddle; 0.05 rad/s was too weak to leave it in
+            time and let random input graze the saddle.
         singular_band: half-width (m) of the band around the singular line where it acts.
     """
 
@@ -131,7 +134,7 @@ class ControllerConfig:
     goal_degree: int = 1
     goal_horizon: float = 6.0
     goal_clearance: float = 0.5
-    singular_perturbation: float = 0.05
+    singular_perturbation: float = 0.5
     singular_band: float = 0.02
 
     def __post_init__(self) -> None:

@@ -105,7 +105,7 @@ entries = dict(
 )
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(kind=st.sampled_from(sorted(OPERATORS)), **entries)
 def test_no_collision_and_finite_time_tracking(kind, phi, offset, inside, seed):
     """Properties 1-3: Idle, any bounded input, the worst-case adversary; theta_tilde converges."""
