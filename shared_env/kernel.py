@@ -847,9 +847,55 @@ def copy_row(destination, source) -> None:
         destination[k] = source[k]
 
 
-def _step_batch(
+@jit
+def batch_env(
+    i,
     actions,
-    mode: int,
+    mode,
+    done,
+    status,
+    final_obs,
+    final_outputs,
+    final_fstate,
+    spec,
+    fixed,
+    fstate,
+    istate,
+    obstacles,
+    history,
+    scratch,
+    work,
+    rng,
+    outputs,
+    params,
+    obs,
+) -> None:
+    """Env i's part of a batch step, with gymnasium's autoreset semantics (see step_batch)."""
+    status[i] = STATUS_OK
+    if mode == AUTORESET_NEXT_STEP and done[i] != 0:
+        status[i] = reset_episode(
+            i, spec, fixed, fstate, istate, obstacles, scratch, rng, outputs, params, obs
+        )
+        done[i] = 0
+        return
+    step_env(
+        i, actions[i], fstate, istate, obstacles, history, scratch, work, rng, outputs, params, obs
+    )
+    ended = outputs[i, O_TERMINATED] != 0.0 or outputs[i, O_TRUNCATED] != 0.0
+    done[i] = 1 if ended else 0
+    if ended and mode == AUTORESET_SAME_STEP:
+        copy_row(final_obs[i], obs[i])
+        copy_row(final_outputs[i], outputs[i])
+        copy_row(final_fstate[i], fstate[i])
+        status[i] = reset_episode(
+            i, spec, fixed, fstate, istate, obstacles, scratch, rng, outputs, params, obs
+        )
+
+
+@jit_parallel
+def step_batch(
+    actions,
+    mode,
     done,
     status,
     final_obs,
@@ -868,7 +914,7 @@ def _step_batch(
     params,
     obs,
 ):
-    """One control period of every env, in parallel, with gymnasium's autoreset semantics.
+    """One control period of every env, in parallel over numba's threads.
 
     ``mode`` AUTORESET_NEXT_STEP: envs whose ``done`` flag is set are reset instead of stepped
     (their action is ignored, reward 0, not terminated). AUTORESET_SAME_STEP: envs that end
@@ -877,16 +923,17 @@ def _step_batch(
     ``status[i]`` is the STATUS_* of any reset made.
     """
     for i in prange(actions.shape[0]):
-        status[i] = STATUS_OK
-        if mode == AUTORESET_NEXT_STEP and done[i] != 0:
-            status[i] = reset_episode(
-                i, spec, fixed, fstate, istate, obstacles, scratch, rng, outputs, params, obs
-            )
-            done[i] = 0
-            continue
-        step_env(
+        batch_env(
             i,
-            actions[i],
+            actions,
+            mode,
+            done,
+            status,
+            final_obs,
+            final_outputs,
+            final_fstate,
+            spec,
+            fixed,
             fstate,
             istate,
             obstacles,
@@ -898,22 +945,59 @@ def _step_batch(
             params,
             obs,
         )
-        ended = outputs[i, O_TERMINATED] != 0.0 or outputs[i, O_TRUNCATED] != 0.0
-        done[i] = 1 if ended else 0
-        if ended and mode == AUTORESET_SAME_STEP:
-            copy_row(final_obs[i], obs[i])
-            copy_row(final_outputs[i], outputs[i])
-            copy_row(final_fstate[i], fstate[i])
-            status[i] = reset_episode(
-                i, spec, fixed, fstate, istate, obstacles, scratch, rng, outputs, params, obs
-            )
 
 
-#: The batch step, parallel over envs (numba threads) and serial (numba treats prange as range).
-#: The serial one avoids thread start-up for small batches and when other processes hold the
-#: cores, where waiting for a descheduled worker thread costs more than the work.
-step_batch = jit_parallel(_step_batch)
-step_batch_serial = jit_entry(_step_batch)
+@jit_entry
+def step_batch_serial(
+    actions,
+    mode,
+    done,
+    status,
+    final_obs,
+    final_outputs,
+    final_fstate,
+    spec,
+    fixed,
+    fstate,
+    istate,
+    obstacles,
+    history,
+    scratch,
+    work,
+    rng,
+    outputs,
+    params,
+    obs,
+):
+    """:func:`step_batch` on one thread: for small batches, and when other processes hold the
+    cores (waiting for a descheduled worker thread then costs more than the work).
+
+    It is a function of its own, not the same Python function compiled twice: numba's on-disk
+    cache is keyed by the Python function, so the two would load each other's machine code.
+    """
+    for i in range(actions.shape[0]):
+        batch_env(
+            i,
+            actions,
+            mode,
+            done,
+            status,
+            final_obs,
+            final_outputs,
+            final_fstate,
+            spec,
+            fixed,
+            fstate,
+            istate,
+            obstacles,
+            history,
+            scratch,
+            work,
+            rng,
+            outputs,
+            params,
+            obs,
+        )
 
 
 def allocate(

@@ -119,3 +119,21 @@ def test_vector_infos_follow_gymnasium_format():
     for key in ("u_h", "k_s", "zone", "active_obstacle", "goal_point", "clearance", "collision"):
         assert len(info[key]) == 3 and info["_" + key].all()
     assert set(info["zone"]) <= {"safe", "hysteresis", "danger"}
+
+
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
+def test_parallel_and_serial_kernels_agree(mode):
+    actions = np.random.default_rng(3).uniform(-1, 1, (300, 8, 1))
+    runs = []
+    for parallel in (False, True):
+        vec = SharedControlVectorEnv(
+            num_envs=8,
+            scenario="random",
+            autoreset_mode=mode,
+            parallel=parallel,
+            config={"guarantees": "ignore"},
+        )
+        frames = [vec.reset(seed=4)[0]]
+        frames += [vec.step(a)[0] for a in actions]
+        runs.append(np.array(frames))
+    assert np.array_equal(runs[0], runs[1])
