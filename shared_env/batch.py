@@ -265,8 +265,9 @@ class KernelState:
                 self.fixed,
                 *self._step_arrays,
             )
-            for i in np.flatnonzero(self.status):
-                raise_for_status(int(self.status[i]), self.scenarios[i], self.spec[i])
+            if self.status.any():
+                for i in np.flatnonzero(self.status):
+                    raise_for_status(int(self.status[i]), self.scenarios[i], self.spec[i])
             return
         for i in range(self.n_envs):
             if not same_step and self.done[i]:
