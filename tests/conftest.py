@@ -1,4 +1,4 @@
-"""Shared test settings: no display, no audio, quiet guarantee warnings."""
+"""Shared test settings: no display or audio, headless matplotlib, hypothesis profiles."""
 
 from __future__ import annotations
 
@@ -12,4 +12,6 @@ from hypothesis import settings  # noqa: E402
 
 # The first call of a compiled function loads it from numba's cache: no per-example deadline.
 settings.register_profile("shared_env", deadline=None)
-settings.load_profile("shared_env")
+# CI draws the same examples on every run, so that a result is reproducible from its log.
+settings.register_profile("ci", deadline=None, derandomize=True)
+settings.load_profile("ci" if os.environ.get("CI") else "shared_env")
