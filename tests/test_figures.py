@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 import warnings
 from pathlib import Path
 
@@ -11,6 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from script_loading import load_script
 
 from agents import make_operator
 from shared_env import SharedControlEnv
@@ -19,6 +18,7 @@ from shared_env.rollout import run_episode
 matplotlib = pytest.importorskip("matplotlib")
 imageio = pytest.importorskip("imageio.v2")
 pytest.importorskip("imageio_ffmpeg")
+
 
 from shared_env.figures import (  # noqa: E402
     decision_times,
@@ -181,14 +181,6 @@ def test_record_episode_video_writes_one_short_episode(tmp_path):
 
 
 # --- the rollout script -----------------------------------------------------------------------
-
-
-def load_script(name: str):
-    spec = importlib.util.spec_from_file_location(f"script_{name}", ROOT / "scripts" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_rollout_script_writes_figures_video_table_and_config(tmp_path, capsys):

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from script_loading import load_script
 
 from agents import make_operator
 from shared_env import SharedControlEnv
@@ -242,16 +243,7 @@ def test_dash_segments_and_stride():
 
 
 def test_rollout_without_matplotlib_writes_the_final_frame(tmp_path, monkeypatch):
-    import importlib.util
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parents[1]
-    spec = importlib.util.spec_from_file_location(
-        "script_rollout_frame", root / "scripts/rollout.py"
-    )
-    rollout = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = rollout
-    spec.loader.exec_module(rollout)
+    rollout = load_script("rollout")
     monkeypatch.setattr(rollout, "has_figures_extra", lambda: False)
     argv = ["--scenario", "paper-room", "--operator", "idle", "--episodes", "1"]
     argv += ["--config", '{"max_steps": 20}', "--out", str(tmp_path)]

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import sys
 import warnings
 from pathlib import Path
 
@@ -12,6 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from script_loading import load_script
 
 from agents.keyboard import KeyboardRamp, KeySchedule, PygameKeys, TeleopSession, ramp_value
 from shared_env import SharedControlEnv
@@ -183,14 +183,6 @@ def test_session_load_rejects_other_files(tmp_path):
         Session.load(path)
     with pytest.raises(ValueError, match="filter"):
         Session(scenario={}, filter="mine", config={}, seed=0)
-
-
-def load_script(name: str):
-    spec = importlib.util.spec_from_file_location(f"script_{name}", ROOT / "scripts" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_rollout_replay_says_it_matches(teleop_recording, tmp_path, capsys):
