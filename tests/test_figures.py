@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,8 +30,6 @@ from shared_env.figures import (  # noqa: E402
     write_episode_figures,
 )
 from shared_env.video import RecordEpisodeVideo, VideoWriter  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def make_env(**kwargs) -> SharedControlEnv:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import importlib.util
 import json
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,7 +19,6 @@ from shared_env.session import Session, replay
 
 pygame = pytest.importorskip("pygame")
 
-ROOT = Path(__file__).resolve().parents[1]
 DT = 0.05
 
 
