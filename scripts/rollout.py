@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import inspect
-import json
 import sys
 import warnings
 from pathlib import Path
@@ -32,6 +31,7 @@ import gymnasium as gym
 
 import shared_env
 from agents import OPERATORS, make_operator
+from shared_env.config import overrides_from_text
 from shared_env.io import write_csv, write_json
 from shared_env.metrics import CORE_METRICS, episode_summary, format_table
 from shared_env.rollout import Trajectory, run_episode
@@ -85,16 +85,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--no-figures", action="store_true", help="do not write the first episode's figures"
     )
     return parser.parse_args(argv)
-
-
-def load_overrides(text: str | None) -> dict:
-    """Config overrides from a JSON string or a file path."""
-    if text is None:
-        return {}
-    path = Path(text)
-    if path.suffix.lower() in (".json", ".toml", ".yaml", ".yml") and path.exists():
-        return shared_env.load_config(path).to_dict()
-    return json.loads(text)
 
 
 def operator_kwargs(name: str, config: shared_env.EnvConfig) -> dict[str, Any]:
@@ -171,7 +161,7 @@ def report(paths: list[Path]) -> None:
 def run_rollouts(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise SystemExit(f"--episodes={args.episodes} is invalid: must be >= 1")
-    overrides = load_overrides(args.config)
+    overrides = overrides_from_text(args.config)
     scenario = shared_env.make_scenario(args.scenario)
     if args.start is not None:
         scenario = scenario.with_start(args.start)

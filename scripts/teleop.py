@@ -20,13 +20,13 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import json
 import sys
 import warnings
 from pathlib import Path
 
 import shared_env
 from agents.keyboard import DEFAULT_RATE, TeleopSession
+from shared_env.config import overrides_from_text
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -58,7 +58,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    overrides = json.loads(args.config) if args.config else {}
+    overrides = overrides_from_text(args.config)
     scenario = shared_env.make_scenario(args.scenario)
     if args.start is not None:
         scenario = scenario.with_start(args.start)

@@ -24,6 +24,7 @@ import shlex
 import sys
 
 from agents.training import KINDS, TrainSpec, save_record, train
+from shared_env.config import overrides_from_text
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -63,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         seed=args.seed,
         intervention=args.intervention,
         naturalness=args.naturalness,
-        config=json.loads(args.config) if args.config else {},
+        config=overrides_from_text(args.config),
         ppo=ppo,
     )
     name = args.name or f"ppo-{args.kind}"

@@ -414,3 +414,25 @@ def load_config(path: str | Path) -> EnvConfig:
     else:
         raise ConfigError(f"config file {str(path)!r} is invalid: use .json, .toml, .yaml or .yml")
     return EnvConfig.from_mapping(data)
+
+
+def overrides_from_text(text: str | None) -> dict[str, Any]:
+    """Overrides given on a command line: a JSON object, or the path of a .json/.toml/.yaml file.
+
+    A file yields the full configuration it resolves to (defaults plus its overrides). Anything
+    else raises ConfigError naming the text.
+    """
+    if text is None or not text.strip():
+        return {}
+    path = Path(text)
+    if path.suffix.lower() in (".json", ".toml", ".yaml", ".yml") and path.exists():
+        return load_config(path).to_dict()
+    try:
+        data = json.loads(text)
+    except ValueError as error:
+        raise ConfigError(
+            f"config={text!r} is invalid: give a JSON object or a .json/.toml/.yaml file ({error})"
+        ) from error
+    if not isinstance(data, dict):
+        raise ConfigError(f"config={text!r} is invalid: the JSON must be an object")
+    return data

@@ -145,3 +145,17 @@ def test_robot_profile_for_an_irobot_create():
     assert tuned.robot.omega_max == 2.0 and tuned.robot.radius == 0.17
     with pytest.raises(ConfigError, match="robot profile 'roomba'"):
         EnvConfig.from_mapping({"robot": "roomba"})
+
+
+def test_command_line_overrides_from_json_or_file(tmp_path):
+    from shared_env.config import overrides_from_text
+
+    assert overrides_from_text('{"k_a1": 0.7}') == {"k_a1": 0.7}
+    assert overrides_from_text(None) == {}
+    path = tmp_path / "c.toml"
+    path.write_text("dt = 0.02\n")
+    assert overrides_from_text(str(path))["dt"] == 0.02
+    with pytest.raises(ConfigError, match="config='k_a1=3'"):
+        overrides_from_text("k_a1=3")
+    with pytest.raises(ConfigError, match="must be an object"):
+        overrides_from_text("[1, 2]")
