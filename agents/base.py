@@ -12,7 +12,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from shared_env import kernel as K
+from shared_env.sim import kernel as K
 
 
 @runtime_checkable

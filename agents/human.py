@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 
 from agents.base import StatefulOperator, check_dt, check_range, heading, obstacle_slot
-from shared_env import kernel as K
-from shared_env.field import wrap_angle
+from shared_env.model.field import wrap_angle
+from shared_env.sim import kernel as K
 
 
 def pure_pursuit_curvature(

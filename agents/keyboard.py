@@ -226,7 +226,7 @@ class TeleopSession:
     Each :meth:`step` reads the window's pending events (arrow keys; Escape or closing the window
     ends the session), lets :class:`KeyboardRamp` turn the held key into u_h, steps the env and
     records the step (with the key held). :meth:`session` returns the recording as a
-    :class:`shared_env.session.Session`, which ``scripts/rollout.py --replay`` plays back.
+    :class:`shared_env.analysis.session.Session`, which ``scripts/rollout.py --replay`` plays back.
 
     Args:
         env: a SharedControlEnv (unwrapped) with ``render_mode="human"`` and a named filter.
@@ -245,7 +245,7 @@ class TeleopSession:
     ) -> None:
         import pygame
 
-        from shared_env.rollout import RECORDED_KEYS, Trajectory
+        from shared_env.analysis.rollout import RECORDED_KEYS, Trajectory
 
         if env.render_mode != "human":
             raise ValueError(f"render_mode={env.render_mode!r} is invalid for teleop: use 'human'")
@@ -335,7 +335,7 @@ class TeleopSession:
 
     def session(self) -> Any:
         """The recording (scenario, filter, config, seed, every step) as a Session."""
-        from shared_env.session import Session
+        from shared_env.analysis.session import Session
 
         return Session.from_trajectory(
             self.trajectory,

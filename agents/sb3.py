@@ -32,11 +32,11 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from agents.base import BaseOperator
-from shared_env import kernel as K
-from shared_env.batch import validate_actions
 from shared_env.config import EnvConfig
 from shared_env.filters import SafetyFilter
 from shared_env.scenarios import Scenario
+from shared_env.sim import kernel as K
+from shared_env.sim.state import validate_actions
 from shared_env.vector import SharedControlVectorEnv
 
 #: A reference operator's actions for a batch: (obs (N, d), info) -> (N,).

@@ -15,7 +15,7 @@ from agents.base import (
     heading,
     obstacle_slot,
 )
-from shared_env.field import desired_heading, wrap_angle
+from shared_env.model.field import desired_heading, wrap_angle
 
 
 class Idle(BaseOperator):

@@ -38,7 +38,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 import shared_env
 from agents.sb3 import SB3VecEnv
 from agents.scripted import GoalSeeking
-from shared_env.io import write_json
+from shared_env.analysis.io import write_json
 
 KINDS = ("cooperative", "filter-aware", "adversary")
 

@@ -25,7 +25,7 @@ import sys
 from typing import Any
 
 from agents import OPERATORS, make_operator
-from shared_env.benchmark import PRESETS, Sweep, run_sweep
+from shared_env.analysis.benchmark import PRESETS, Sweep, run_sweep
 from shared_env.config import EnvConfig
 from shared_env.filters import list_filters
 from shared_env.scenarios import SCENARIOS

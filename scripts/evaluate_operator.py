@@ -20,7 +20,7 @@ from pathlib import Path
 import shared_env
 from agents import OPERATORS, PPO_MODELS, make_operator
 from agents.evaluation import OUTCOMES, evaluation_rows, markdown_table
-from shared_env.io import atomic_write_text, write_csv, write_json
+from shared_env.analysis.io import atomic_write_text, write_csv, write_json
 
 ADVERSARIES = {"ppo-adversary", "ppo-adversary-natural", "worst-case", "persistent-turn"}
 DEFAULT_OPERATORS = [*PPO_MODELS, "goal-seeking", "worst-case", "persistent-turn"]

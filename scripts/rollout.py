@@ -31,10 +31,10 @@ import gymnasium as gym
 
 import shared_env
 from agents import OPERATORS, make_operator
+from shared_env.analysis.io import write_csv, write_json
+from shared_env.analysis.metrics import CORE_METRICS, episode_summary, format_table
+from shared_env.analysis.rollout import Trajectory, run_episode
 from shared_env.config import overrides_from_text
-from shared_env.io import write_csv, write_json
-from shared_env.metrics import CORE_METRICS, episode_summary, format_table
-from shared_env.rollout import Trajectory, run_episode
 
 #: Frame stride of videos when --video-stride is not given.
 DEFAULT_STRIDE = {"mp4": 1, "gif": 3}
@@ -111,8 +111,8 @@ def wrap_for_video(env: gym.Env, args: argparse.Namespace, out: Path) -> gym.Env
         return env
     if importlib.util.find_spec("imageio") is None:
         raise SystemExit("--video needs the figures extra: pip install -e '.[figures]'")
-    from shared_env.render import renderer_of
-    from shared_env.video import RecordEpisodeVideo
+    from shared_env.viz.render import renderer_of
+    from shared_env.viz.video import RecordEpisodeVideo
 
     renderer_of(env).show_streamlines = args.streamlines
     stride = args.video_stride if args.video_stride is not None else DEFAULT_STRIDE[args.video]
@@ -127,7 +127,7 @@ def write_first_episode_figures(
     """The paper-style figures of ``trajectory`` (or the final frame without matplotlib)."""
     base = env.unwrapped
     if has_figures_extra():
-        from shared_env.figures import write_episode_figures
+        from shared_env.viz.figures import write_episode_figures
 
         return write_episode_figures(
             trajectory,
@@ -136,7 +136,7 @@ def write_first_episode_figures(
             u_h_max=base.config.U_h,
             target_radius=base.config.target_radius,
         )
-    from shared_env.render import save_frame_png
+    from shared_env.viz.render import save_frame_png
 
     print(
         "note: matplotlib is not installed (pip install -e '.[figures]'); "
@@ -211,7 +211,7 @@ def run_rollouts(args: argparse.Namespace) -> int:
 
 
 def run_replay(args: argparse.Namespace) -> int:
-    from shared_env.session import Session, replay
+    from shared_env.analysis.session import Session, replay
 
     path = Path(args.replay)
     if not path.exists():

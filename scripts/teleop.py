@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     for warning in caught:
         print(f"note: {warning.message}", file=sys.stderr)
     session = TeleopSession(env, args.filter, seed=args.seed, rate=args.rate)
-    from shared_env.render import renderer_of
+    from shared_env.viz.render import renderer_of
 
     renderer_of(env).show_streamlines = args.streamlines
     print("steer with the left/right arrow keys; Escape ends the session", file=sys.stderr)
@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     written = session.save(out / "session.json")
     if importlib.util.find_spec("matplotlib") is not None and len(session.trajectory):
-        from shared_env.figures import write_episode_figures
+        from shared_env.viz.figures import write_episode_figures
 
         written += write_episode_figures(
             session.trajectory,

@@ -11,8 +11,8 @@ from gymnasium.envs.registration import register, registry
 from shared_env.config import ConfigError, EnvConfig, load_config
 from shared_env.env import SharedControlEnv
 from shared_env.filters import FilterStep, RobotState, SafetyFilter, list_filters, make_filter
+from shared_env.model.theory import GuaranteeWarning, check_guarantees
 from shared_env.scenarios import Obstacle, Scenario, list_scenarios, make_scenario
-from shared_env.theory import GuaranteeWarning, check_guarantees
 from shared_env.vector import SharedControlVectorEnv
 
 __version__ = "0.1.0"

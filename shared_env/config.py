@@ -228,7 +228,7 @@ class EnvConfig:
         target_radius: distance (m) to the operator's target that counts as reached.
         obstacles_observed: number K of nearest obstacles in the observation.
         guarantees: what to do when the gains void the paper's guarantees: "warn", "raise"
-            or "ignore" (see :func:`shared_env.theory.check_guarantees`).
+            or "ignore" (see :func:`shared_env.model.theory.check_guarantees`).
         robot, controller, reward: the groups above.
     """
 

@@ -10,13 +10,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from shared_env import kernel as K
-from shared_env.batch import KernelState, validate_action
 from shared_env.config import EnvConfig
 from shared_env.filters import SafetyFilter, make_filter
 from shared_env.filters.compiled import CompiledFilter
+from shared_env.model.theory import check_guarantees, enforce_guarantees
 from shared_env.scenarios import Episode, Scenario, make_scenario
-from shared_env.theory import check_guarantees, enforce_guarantees
+from shared_env.sim import kernel as K
+from shared_env.sim.state import KernelState, validate_action
 
 RewardFn = Callable[[dict[str, Any]], float]
 
@@ -267,7 +267,7 @@ class SharedControlEnv(gym.Env):
     def _ensure_renderer(self) -> Any:
         """The renderer, created on first use (pygame is imported only then)."""
         if self._renderer is None:
-            from shared_env.render import Renderer
+            from shared_env.viz.render import Renderer
 
             self._renderer = Renderer(self)
             if self.episode is not None:

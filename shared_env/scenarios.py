@@ -1,7 +1,7 @@
 """Named scenarios: the paper's set-ups, the overlap cases of Fig. 5/16, and random fields.
 
 A :class:`Scenario` is a value (frozen, hashable, printable, ``to_dict``-able). Each episode is
-drawn from it by the compiled sampler :func:`shared_env.kernel.sample_episode`, which fills in
+drawn from it by the compiled sampler :func:`shared_env.sim.kernel.sample_episode`, which fills in
 whatever the scenario leaves open (the start pose, the operator's target, randomly placed
 obstacles) from the environment's own random stream and adds the robot radius to every obstacle
 radius (Sec. 3.1); :meth:`Scenario.sample` runs the same sampler outside an environment.
@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from shared_env import kernel as K
+from shared_env.sim import kernel as K
 
 #: Obstacle radius of the paper's experiments (Sec. 4.1).
 PAPER_RADIUS = 0.37

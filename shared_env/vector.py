@@ -12,8 +12,6 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from shared_env import kernel as K
-from shared_env.batch import KernelState, validate_actions
 from shared_env.config import EnvConfig
 from shared_env.env import (
     RewardFn,
@@ -25,6 +23,8 @@ from shared_env.env import (
 from shared_env.filters import SafetyFilter, make_filter
 from shared_env.filters.compiled import CompiledFilter
 from shared_env.scenarios import Scenario, make_scenario
+from shared_env.sim import kernel as K
+from shared_env.sim.state import KernelState, validate_actions
 
 #: Batch size from which the default is to step envs on several threads.
 PARALLEL_MIN_ENVS = 256

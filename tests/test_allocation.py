@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from shared_env.allocation import (
+from shared_env.model.allocation import (
     ZONE_DANGER,
     ZONE_HYSTERESIS,
     ZONE_SAFE,

@@ -16,7 +16,7 @@ import pandas as pd
 import pytest
 
 from scripts.benchmark import build_sweep, operator_factory, parse_args
-from shared_env.benchmark import (
+from shared_env.analysis.benchmark import (
     PRESETS,
     Sweep,
     deterministic_columns,
@@ -24,7 +24,7 @@ from shared_env.benchmark import (
     parse_scenario,
     run_sweep,
 )
-from shared_env.benchmark_report import (
+from shared_env.analysis.report import (
     Z_95,
     mean_interval,
     summarize,
@@ -32,7 +32,7 @@ from shared_env.benchmark_report import (
     wilson_interval,
 )
 from shared_env.config import EnvConfig
-from shared_env.theory import minimum_k_a1
+from shared_env.model.theory import minimum_k_a1
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = Sweep.build(

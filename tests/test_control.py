@@ -7,8 +7,8 @@ import math
 from hypothesis import given
 from hypothesis import strategies as st
 
-from shared_env.control import is_adversarial, robust_term, shared_command
-from shared_env.field import wrap_angle
+from shared_env.model.control import is_adversarial, robust_term, shared_command
+from shared_env.model.field import wrap_angle
 
 
 def sgn(x):

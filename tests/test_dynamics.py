@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from shared_env.dynamics import (
+from shared_env.model.dynamics import (
     actuator_lag,
     arc_min_distance,
     arc_step,

@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from shared_env.field import (
+from shared_env.model.field import (
     desired_heading,
     field_and_jacobian,
     heading_from_field,

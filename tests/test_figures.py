@@ -12,14 +12,14 @@ from script_loading import load_script
 
 from agents import make_operator
 from shared_env import SharedControlEnv
-from shared_env.rollout import run_episode
+from shared_env.analysis.rollout import run_episode
 
 matplotlib = pytest.importorskip("matplotlib")
 imageio = pytest.importorskip("imageio.v2")
 pytest.importorskip("imageio_ffmpeg")
 
 
-from shared_env.figures import (  # noqa: E402
+from shared_env.viz.figures import (  # noqa: E402
     decision_times,
     mark_outliers,
     poses_before_steps,
@@ -29,7 +29,7 @@ from shared_env.figures import (  # noqa: E402
     visits,
     write_episode_figures,
 )
-from shared_env.video import RecordEpisodeVideo, VideoWriter  # noqa: E402
+from shared_env.viz.video import RecordEpisodeVideo, VideoWriter  # noqa: E402
 
 
 def make_env(**kwargs) -> SharedControlEnv:

@@ -12,18 +12,18 @@ from hypothesis import strategies as st
 
 from agents import make_operator
 from shared_env import SharedControlEnv
-from shared_env.allocation import k_s2
-from shared_env.cbf import (
+from shared_env.analysis.metrics import fallback_counts
+from shared_env.analysis.rollout import run_episode
+from shared_env.config import EnvConfig
+from shared_env.filters import FILTERS, CBFFilter, FilterStep, RobotState, make_filter
+from shared_env.model.allocation import k_s2
+from shared_env.model.cbf import (
     FALLBACK_NEAREST,
     FALLBACK_OPERATOR,
     FALLBACK_TURN,
     barrier_terms,
     safe_rate,
 )
-from shared_env.config import EnvConfig
-from shared_env.filters import FILTERS, CBFFilter, FilterStep, RobotState, make_filter
-from shared_env.metrics import fallback_counts
-from shared_env.rollout import run_episode
 from shared_env.scenarios import Episode, Obstacle, Scenario
 
 CONFIG = EnvConfig.from_mapping({"guarantees": "ignore", "max_steps": 300})

@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from shared_env.goal import MAX_DEGREE, extrapolate, goal_point
+from shared_env.model.goal import MAX_DEGREE, extrapolate, goal_point
 
 
 def ring(points, m):

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from agents import Idle, WorstCaseAdversary
 from agents.base import BaseOperator
 from shared_env import Obstacle, Scenario, SharedControlEnv
-from shared_env.theory import check_guarantees, convergence_time_bound, minimum_k_a1
+from shared_env.model.theory import check_guarantees, convergence_time_bound, minimum_k_a1
 
 R_O, R_D, R_H = 0.37, 0.9, 1.1
 V = 0.3

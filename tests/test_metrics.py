@@ -9,8 +9,7 @@ import pytest
 
 from agents import make_operator
 from shared_env import SharedControlEnv
-from shared_env.config import EnvConfig
-from shared_env.metrics import (
+from shared_env.analysis.metrics import (
     BENCHMARK_METRICS,
     CORE_METRICS,
     chattering,
@@ -26,8 +25,9 @@ from shared_env.metrics import (
     path_length,
     time_to_target,
 )
-from shared_env.rollout import Trajectory, run_episode
-from shared_env.theory import convergence_time_bound
+from shared_env.analysis.rollout import Trajectory, run_episode
+from shared_env.config import EnvConfig
+from shared_env.model.theory import convergence_time_bound
 
 DT = 0.1
 DEFAULT_RECORD = {

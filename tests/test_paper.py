@@ -8,8 +8,8 @@ import pytest
 
 from agents import GoalSeeking, Idle, WorstCaseAdversary
 from shared_env import SharedControlEnv, make_scenario
-from shared_env.metrics import episode_summary
-from shared_env.rollout import run_episode
+from shared_env.analysis.metrics import episode_summary
+from shared_env.analysis.rollout import run_episode
 
 
 def r_m(start: str, **overrides) -> float:

@@ -15,9 +15,9 @@ from script_loading import load_script
 
 from agents import make_operator
 from shared_env import SharedControlEnv
-from shared_env import kernel as K
-from shared_env.drawing import arrow_stride, dash_segments, input_arrows, streamlines
-from shared_env.render import (
+from shared_env.sim import kernel as K
+from shared_env.viz.drawing import arrow_stride, dash_segments, input_arrows, streamlines
+from shared_env.viz.render import (
     FRAME_HEIGHT,
     FRAME_WIDTH,
     GOAL,
@@ -44,8 +44,9 @@ def centre_pixels(env: SharedControlEnv) -> list[tuple[int, int]]:
 
 def test_import_opens_no_window_and_imports_no_gui():
     code = (
-        "import sys, shared_env, agents, agents.keyboard, shared_env.render, shared_env.drawing,"
-        " shared_env.session, shared_env.video;"
+        "import sys, shared_env, agents, agents.keyboard, shared_env.viz.render,"
+        " shared_env.viz.drawing,"
+        " shared_env.analysis.session, shared_env.viz.video;"
         "print('pygame' in sys.modules, 'matplotlib' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -14,8 +14,8 @@ from script_loading import load_script
 
 from agents.keyboard import KeyboardRamp, KeySchedule, PygameKeys, TeleopSession, ramp_value
 from shared_env import SharedControlEnv
-from shared_env.rollout import run_episode
-from shared_env.session import Session, replay
+from shared_env.analysis.rollout import run_episode
+from shared_env.analysis.session import Session, replay
 
 pygame = pytest.importorskip("pygame")
 

@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 
 import shared_env
 from shared_env.config import ConfigError, EnvConfig
-from shared_env.dynamics import arc_step
-from shared_env.theory import (
+from shared_env.model.dynamics import arc_step
+from shared_env.model.theory import (
     GuaranteeWarning,
     check_guarantees,
     convergence_time_bound,

@@ -1,4 +1,4 @@
-"""The control-barrier-function baseline filter (closed-form QP; see :mod:`shared_env.cbf`)."""
+"""The control-barrier-function baseline filter (closed-form QP, :mod:`shared_env.model.cbf`)."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ from typing import Any
 
 import numpy as np
 
-from shared_env import kernel as K
-from shared_env.cbf import FALLBACK_NAMES
 from shared_env.config import EnvConfig
 from shared_env.filters.compiled import CompiledFilter
+from shared_env.model.cbf import FALLBACK_NAMES
+from shared_env.sim import kernel as K
 
 #: Defaults of the CBF filter (see :class:`CBFFilter`).
 DEFAULT_LOOKAHEAD = 0.2
@@ -32,7 +32,7 @@ class CBFFilter(CompiledFilter):
     a distance l ahead of the robot (heading e); h_j' = a_j + b_j omega has relative degree 1 in
     omega, and the condition h_j' >= -kappa h_j is a half-line of omega for each obstacle. The
     QP min (omega - u_h)^2 over all conditions and |omega| <= omega_max is solved in closed form
-    by intersecting the intervals and clipping u_h into the result (:func:`shared_env.cbf.
+    by intersecting the intervals and clipping u_h into the result (:func:`shared_env.model.cbf.
     safe_rate`). The filter has no potential field: theta_d, theta_tilde and the goal point are
     not set, k_s is 1 on steps where it changed u_h and 0 otherwise, and ``active_obstacle`` is the
     obstacle whose condition moved u_h.

@@ -1,7 +1,7 @@
 """Base class of the filters that run inside the compiled step kernel.
 
-Inside the environment these run in the compiled step kernel (:mod:`shared_env.kernel`), selected
-by the parameters they write. Called directly they run the same kernel code on a private
+Inside the environment these run in the compiled step kernel (:mod:`shared_env.sim.kernel`),
+selected by the parameters they write. Called directly they run the same kernel code on a private
 one-environment state, so a built-in filter can also be used outside the environment.
 """
 
@@ -12,11 +12,11 @@ from typing import Any
 
 import numpy as np
 
-from shared_env import kernel as K
-from shared_env.allocation import ZONE_NAMES, fill_distances
 from shared_env.config import EnvConfig
 from shared_env.filters.base import FilterStep, RobotState
+from shared_env.model.allocation import ZONE_NAMES, fill_distances
 from shared_env.scenarios import Episode
+from shared_env.sim import kernel as K
 
 
 class CompiledFilter:

@@ -6,9 +6,9 @@ from typing import Any
 
 import numpy as np
 
-from shared_env import kernel as K
 from shared_env.config import EnvConfig
 from shared_env.filters.compiled import CompiledFilter
+from shared_env.sim import kernel as K
 
 _ALLOCATIONS = {
     "paper": K.ALLOCATION_PAPER,

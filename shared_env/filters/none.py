@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from shared_env import kernel as K
 from shared_env.config import EnvConfig
 from shared_env.filters.compiled import CompiledFilter
+from shared_env.sim import kernel as K
 
 
 class NoFilter(CompiledFilter):

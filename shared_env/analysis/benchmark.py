@@ -7,7 +7,7 @@ the seeds, base configuration overrides and config axes (``{"dt": (0.02, 0.05), 
 1.2)}``, any key :class:`~shared_env.config.EnvConfig` accepts). The product of everything but
 the seeds is the list of *cells*; a cell runs all seeds in one process and yields one row per
 episode (:func:`run_cell`): the cell's coordinates, every metric of
-:func:`shared_env.metrics.episode_metrics`, whether the paper's guarantees hold for that
+:func:`shared_env.analysis.metrics.episode_metrics`, whether the paper's guarantees hold for that
 filter and configuration (``guarantees_hold``), and the measured filter time per step.
 
 :func:`run_sweep` writes, under one output folder::
@@ -15,7 +15,7 @@ filter and configuration (``guarantees_hold``), and the measured filter time per
     config.json           the sweep and the resolved configuration of every cell
     cells/<key>.json      the rows of one finished cell (written atomically as it finishes)
     episodes.parquet      all rows (and episodes.csv), merged from the cell files
-    summary.md, summary.csv, summary.png   see :mod:`shared_env.benchmark_report`
+    summary.md, summary.csv, summary.png   see :mod:`shared_env.analysis.report`
 
 A cell's key hashes everything that determines its rows, so re-running an interrupted sweep
 loads the finished cells and runs only the others; changing the sweep changes the keys of the
@@ -46,15 +46,15 @@ from typing import Any
 
 import numpy as np
 
+from shared_env.analysis.io import atomic_write_bytes, write_json
+from shared_env.analysis.metrics import BENCHMARK_METRICS, episode_metrics, filter_time_per_step
+from shared_env.analysis.rollout import Trajectory, run_episode
 from shared_env.config import EnvConfig
 from shared_env.env import SharedControlEnv
 from shared_env.filters import FILTERS, make_filter
 from shared_env.filters.base import RobotState
-from shared_env.io import atomic_write_bytes, write_json
-from shared_env.metrics import BENCHMARK_METRICS, episode_metrics, filter_time_per_step
-from shared_env.rollout import Trajectory, run_episode
+from shared_env.model.theory import check_guarantees
 from shared_env.scenarios import SCENARIOS, Episode, Scenario, make_scenario
-from shared_env.theory import check_guarantees
 
 OperatorFactory = Callable[[str, EnvConfig], Any]
 
@@ -270,7 +270,7 @@ def guarantees_hold(filter_name: str, config: EnvConfig, scenario: Scenario) -> 
     """The filter claims the paper's guarantees and the configuration meets their conditions.
 
     The conditions are Eq. (23), the corrected Eq. (28), an unbounded rate and a sufficient
-    danger radius (:func:`shared_env.theory.check_guarantees`), for the scenario's obstacles
+    danger radius (:func:`shared_env.model.theory.check_guarantees`), for the scenario's obstacles
     (the robot radius added, sampled obstacles at their smallest radius).
     """
     safety_filter = make_filter(filter_name, config)
@@ -438,7 +438,7 @@ def _run_local(
 
 
 def _project_root() -> str:
-    return str(Path(__file__).resolve().parent.parent)
+    return str(Path(__file__).resolve().parents[2])
 
 
 def _run_ray(
@@ -575,7 +575,7 @@ def run_sweep(
         bar.close()
     result.rows = [row for cell in cells for row in finished[cell.key()]]
     if report:
-        from shared_env.benchmark_report import write_report
+        from shared_env.analysis.report import write_report
 
         files.update(write_report(result.rows, sweep.axis_names, out))
     result.files = files

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from shared_env.field import field_and_jacobian
+from shared_env.model.field import field_and_jacobian
 
 
 def arrow_stride(spacing: float, v: float, dt: float) -> int:

@@ -2,7 +2,8 @@
 
 A :class:`Session` holds the scenario, the filter's name, the full configuration, the seed and
 every step of an episode (the recorded info values, the pose reached and the action sent, see
-:data:`shared_env.rollout.RECORDED_KEYS`), plus free-form metadata. It is saved as one JSON file
+:data:`shared_env.analysis.rollout.RECORDED_KEYS`), plus free-form metadata. It is saved as one
+JSON file
 (floats written with ``repr``, so they read back bit for bit) with a CSV of the steps next to it.
 
 Because the env is deterministic (same seed, same actions, same trajectory), :func:`replay`
@@ -20,15 +21,15 @@ from typing import Any
 
 import numpy as np
 
+from shared_env.analysis.io import write_csv, write_json
+from shared_env.analysis.rollout import Trajectory, run_episode
 from shared_env.config import EnvConfig
 from shared_env.env import SharedControlEnv
 from shared_env.filters import FILTERS
-from shared_env.io import write_csv, write_json
-from shared_env.rollout import Trajectory, run_episode
 from shared_env.scenarios import Scenario, scenario_from_mapping
 
 #: Identifies the file layout.
-SESSION_FORMAT = "shared_env.session/1"
+SESSION_FORMAT = "shared_env.analysis.session/1"
 
 
 @dataclass

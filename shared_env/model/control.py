@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import math
 
-from shared_env._jit import jit
-from shared_env.field import sgn, wrap_angle
+from shared_env.model.field import sgn, wrap_angle
+from shared_env.sim.jit import jit
 
 
 @jit

@@ -22,7 +22,7 @@ which gives the analytic heading gradient and the feed-forward term of Eq. (8)::
 
     grad theta_d = (F_x grad F_y - F_y grad F_x) / |F|^2,   theta_d_dot = grad theta_d . p_dot
 
-All functions are scalar and compiled by :mod:`shared_env._jit`; they are shared by the step
+All functions are scalar and compiled by :mod:`shared_env.sim.jit`; they are shared by the step
 kernel, the filters and the renderer.
 """
 
@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 
-from shared_env._jit import jit
+from shared_env.sim.jit import jit
 
 #: Below this |F|^2 the heading is undefined (the saddle or a charge); theta_d_dot is set to 0.
 FIELD_FLOOR = 1e-18

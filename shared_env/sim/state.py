@@ -1,6 +1,7 @@
 """Python side of the kernel state: loading episodes, running Python filters, reading results.
 
-:class:`KernelState` owns the preallocated arrays of :mod:`shared_env.kernel` for N environments.
+:class:`KernelState` owns the preallocated arrays of :mod:`shared_env.sim.kernel` for N
+environments.
 The single env uses N = 1, the vector env N = num_envs; both load episodes, step and read info
 through the methods here, so the two cannot drift apart.
 """
@@ -13,12 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from shared_env import kernel as K
-from shared_env.allocation import ZONE_NAMES
 from shared_env.config import EnvConfig
 from shared_env.filters.base import FilterStep, RobotState, SafetyFilter
 from shared_env.filters.compiled import CompiledFilter
+from shared_env.model.allocation import ZONE_NAMES
 from shared_env.scenarios import Episode, Scenario, episode_from_arrays, raise_for_status
+from shared_env.sim import kernel as K
 
 _ZONE_ARRAY = np.array(ZONE_NAMES)
 

@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import math
 
-from shared_env._jit import jit
+from shared_env.sim.jit import jit
 
 #: Fallback rules (see the module docstring).
 FALLBACK_NEAREST = 0
@@ -58,7 +58,7 @@ FALLBACK_NAMES = ("nearest", "operator", "turn")
 #: |b_j| below this (m^2/s per rad/s) counts as b_j = 0: omega cannot change h_j'.
 B_FLOOR = 1e-12
 
-#: Obstacle row columns used here (the layout of :mod:`shared_env.allocation`).
+#: Obstacle row columns used here (the layout of :mod:`shared_env.model.allocation`).
 _OB_X = 0
 _OB_Y = 1
 _OB_RO = 2

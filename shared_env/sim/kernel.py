@@ -21,8 +21,7 @@ import math
 
 import numpy as np
 
-from shared_env._jit import jit, jit_entry, jit_parallel, prange
-from shared_env.allocation import (
+from shared_env.model.allocation import (
     OB_RD,
     OB_RH,
     OB_RO,
@@ -34,9 +33,9 @@ from shared_env.allocation import (
     fill_distances,
     update_allocation,
 )
-from shared_env.cbf import safe_rate
-from shared_env.control import is_adversarial, shared_command
-from shared_env.dynamics import (
+from shared_env.model.cbf import safe_rate
+from shared_env.model.control import is_adversarial, shared_command
+from shared_env.model.dynamics import (
     actuator_lag,
     arc_min_distance,
     arc_step_rotated,
@@ -44,7 +43,7 @@ from shared_env.dynamics import (
     next_uniform,
     saturate,
 )
-from shared_env.field import (
+from shared_env.model.field import (
     heading_from_field,
     heading_rate_cs,
     obstacle_charge,
@@ -52,7 +51,8 @@ from shared_env.field import (
     source_terms,
     wrap_angle,
 )
-from shared_env.goal import MAX_DEGREE, goal_point
+from shared_env.model.goal import MAX_DEGREE, goal_point
+from shared_env.sim.jit import jit, jit_entry, jit_parallel, prange
 
 # --- parameters (shared by all envs of a batch) ------------------------------------------------
 P_DT = 0
@@ -573,7 +573,7 @@ def singular_perturbation(px, py, gx, gy, cx, cy, band, magnitude) -> float:
 
 @jit
 def cbf_filter(u_h, px, py, theta, v, obstacles, n_obstacles, zone, out, params) -> float:
-    """The CBF filter of :mod:`shared_env.cbf`; writes its diagnostics into ``out``.
+    """The CBF filter of :mod:`shared_env.model.cbf`; writes its diagnostics into ``out``.
 
     k_s is 1 on steps where the filter changed u_h (the rate is then the autonomy's, u_a) and 0
     where u_h passed unchanged, so omega = k_s u_a + (1 - k_s) u_h (Eq. 2) holds exactly.

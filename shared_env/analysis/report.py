@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from shared_env.benchmark import CELL_COLUMNS
-from shared_env.io import atomic_write_bytes, atomic_write_text
+from shared_env.analysis.benchmark import CELL_COLUMNS
+from shared_env.analysis.io import atomic_write_bytes, atomic_write_text
 
 #: Two-sided 95% normal quantile.
 Z_95 = 1.959963984540054

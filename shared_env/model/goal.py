@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import math
 
-from shared_env._jit import jit
-from shared_env.allocation import OB_RH, OB_X, OB_Y
+from shared_env.model.allocation import OB_RH, OB_X, OB_Y
+from shared_env.sim.jit import jit
 
 #: Highest polynomial degree accepted for the extrapolation.
 MAX_DEGREE = 3

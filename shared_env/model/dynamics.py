@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from shared_env._jit import jit
+from shared_env.sim.jit import jit
 
 #: Below this |omega dt| the arc is treated as its chord for the clearance computation.
 STRAIGHT_TURN = 1e-9

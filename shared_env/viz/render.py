@@ -30,10 +30,10 @@ from typing import Any
 
 import numpy as np
 
-from shared_env import kernel as K
-from shared_env.allocation import OB_RD, OB_RH, OB_RO, OB_X, OB_Y
-from shared_env.drawing import arrow_stride, dash_segments, input_arrows, streamlines
-from shared_env.io import atomic_write_bytes
+from shared_env.analysis.io import atomic_write_bytes
+from shared_env.model.allocation import OB_RD, OB_RH, OB_RO, OB_X, OB_Y
+from shared_env.sim import kernel as K
+from shared_env.viz.drawing import arrow_stride, dash_segments, input_arrows, streamlines
 
 #: Colours (RGB).
 BACKGROUND = (255, 255, 255)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 
-from shared_env._jit import jit
+from shared_env.sim.jit import jit
 
 #: Zone codes used by the kernel; names as reported in ``info["zone"]``.
 ZONE_SAFE = 0

@@ -1,6 +1,7 @@
 """Per-episode metrics of a recorded rollout (one definition each, used by scripts and benchmarks).
 
-A :class:`~shared_env.rollout.Trajectory` holds one row per step; each metric here reads it.
+A :class:`~shared_env.analysis.rollout.Trajectory` holds one row per step; each metric here
+reads it.
 :func:`episode_summary` gives the core metrics (:data:`CORE_METRICS`) that ``scripts/rollout.py``
 prints; :func:`episode_metrics` gives every metric of the benchmark (:data:`BENCHMARK_METRICS`):
 
@@ -41,8 +42,8 @@ from typing import Any
 
 import numpy as np
 
-from shared_env.dynamics import sinc
-from shared_env.theory import convergence_time_bound
+from shared_env.model.dynamics import sinc
+from shared_env.model.theory import convergence_time_bound
 
 #: |omega_command - u_h| (rad/s) above which a step counts as an intervention.
 INTERVENTION_THRESHOLD = 0.05
@@ -235,7 +236,7 @@ def convergence(
     An activation is a step where the filter switched a field on (``goal_switched``), with
     heading error tt_0. Its convergence time is the time until |theta_tilde| <= ``tolerance``
     while the same obstacle's field stays on; the bound is
-    :func:`shared_env.theory.convergence_time_bound` (tt_0, k_a1, alpha, eps). An activation
+    :func:`shared_env.model.theory.convergence_time_bound` (tt_0, k_a1, alpha, eps). An activation
     violates the bound when its error outlives bound + dt (one step of zero-order hold), whether
     it converged later or the field switched off first. Activations cut short before the bound
     has elapsed are not judged.

@@ -1,4 +1,4 @@
-"""Paper-style matplotlib figures of a recorded episode (:class:`shared_env.rollout.Trajectory`).
+"""Paper-style matplotlib figures of a recorded episode (a rollout ``Trajectory``).
 
 Following Ton, Kan & Mehta (2017):
 
@@ -28,9 +28,9 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 
-from shared_env.allocation import OB_RD, OB_RH, OB_RO, OB_X, OB_Y
-from shared_env.drawing import input_arrows
-from shared_env.io import atomic_write_bytes
+from shared_env.analysis.io import atomic_write_bytes
+from shared_env.model.allocation import OB_RD, OB_RH, OB_RO, OB_X, OB_Y
+from shared_env.viz.drawing import input_arrows
 
 #: Colours of the paper's figures.
 OBSTACLE_COLOUR = "#f0c81e"

@@ -1,0 +1,3 @@
+"""Tools over the environment: rollouts, metrics, the filter benchmark and its report,
+teleop sessions and file writing.
+"""

@@ -1,0 +1,1 @@
+"""Presentation: pygame rendering, figures (matplotlib) and videos."""
