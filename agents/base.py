@@ -12,7 +12,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from shared_env.sim import kernel as K
+from shared_env.sim.layout import ObservationSpec
 
 
 @runtime_checkable
@@ -191,10 +191,11 @@ def batch_info_of(info: dict[str, Any] | None, single: bool, n: int) -> dict[str
 
 def obstacle_slot(obs: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(clearance, bearing, radius) columns of the k-th nearest obstacle in a batch."""
-    base = K.OBS_HEAD + K.OBS_PER_OBSTACLE * k
+    base = ObservationSpec.of(obs).obstacle(k)
     return obs[:, base], obs[:, base + 1], obs[:, base + 2]
 
 
 def heading(obs: np.ndarray) -> np.ndarray:
     """Robot heading theta from the (cos, sin) features."""
-    return np.arctan2(obs[:, 3], obs[:, 2])
+    spec = ObservationSpec.of(obs)
+    return np.arctan2(obs[:, spec.sin_theta], obs[:, spec.cos_theta])

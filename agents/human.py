@@ -14,7 +14,7 @@ import numpy as np
 
 from agents.base import StatefulOperator, check_dt, check_range, heading, obstacle_slot
 from shared_env.model.field import wrap_angle
-from shared_env.sim import kernel as K
+from shared_env.sim.layout import ObservationSpec
 
 
 def pure_pursuit_curvature(
@@ -77,7 +77,8 @@ class Waypoints(StatefulOperator):
         self.index[mask] = 0
 
     def step_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
-        x, y, theta, v = obs[:, 0], obs[:, 1], heading(obs), obs[:, 4]
+        spec = ObservationSpec.of(obs)
+        x, y, theta, v = obs[:, spec.x], obs[:, spec.y], heading(obs), obs[:, spec.v]
         n_points = len(self.points)
         for i in range(obs.shape[0]):
             while self.index[i] < n_points:
@@ -89,7 +90,8 @@ class Waypoints(StatefulOperator):
         pursued = self.points[np.minimum(self.index, n_points - 1)]
         kappa = pure_pursuit_curvature(x, y, theta, pursued[:, 0], pursued[:, 1])
         actions = v * kappa / self.u_h_max
-        after = self.target_gain * obs[:, 6] / self.u_h_max if self.then_target else 0.0
+        bearing = obs[:, ObservationSpec.of(obs).target_bearing]
+        after = self.target_gain * bearing / self.u_h_max if self.then_target else 0.0
         return np.where(done, after, actions)
 
 
@@ -184,7 +186,7 @@ class FajenWarren(StatefulOperator):
         self.phi_dot[mask] = 0.0
 
     def step_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
-        k_obstacles = (obs.shape[1] - K.OBS_HEAD - 2) // K.OBS_PER_OBSTACLE
+        k_obstacles = ObservationSpec.of(obs).k_obstacles
         angles = np.zeros((obs.shape[0], k_obstacles))
         distances = np.zeros((obs.shape[0], k_obstacles))
         present = np.zeros((obs.shape[0], k_obstacles), dtype=bool)
@@ -194,9 +196,15 @@ class FajenWarren(StatefulOperator):
             distances[:, k] = np.maximum(clearance, 0.0)
             present[:, k] = radius > 0
         angles = np.where(present, angles, 0.0)
-        goal_angle = -np.asarray([wrap_angle(b) for b in obs[:, 6]])
+        spec = ObservationSpec.of(obs)
+        goal_angle = -np.asarray([wrap_angle(b) for b in obs[:, spec.target_bearing]])
         acceleration = fajen_warren_acceleration(
-            self.phi_dot, goal_angle, obs[:, 5], angles, distances, **self.parameters
+            self.phi_dot,
+            goal_angle,
+            obs[:, spec.target_distance],
+            angles,
+            distances,
+            **self.parameters,
         )
         self.phi_dot = np.clip(self.phi_dot + acceleration * self.dt, -self.u_h_max, self.u_h_max)
         return self.phi_dot / self.u_h_max

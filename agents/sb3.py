@@ -35,7 +35,6 @@ from agents.base import BaseOperator
 from shared_env.config import EnvConfig
 from shared_env.filters import SafetyFilter
 from shared_env.scenarios import Scenario
-from shared_env.sim import kernel as K
 from shared_env.sim.state import validate_actions
 from shared_env.vector import SharedControlVectorEnv
 
@@ -129,6 +128,8 @@ class SB3VecEnv(VecEnv):
         else:
             obs, rewards, terminated, truncated, info = self.env.step(actions)
             final_rows = self.env.state.final_outputs
+        final_success = self.env.state.column("success", final_rows)
+        final_collision = self.env.state.column("collision", final_rows)
         rewards = rewards.astype(np.float32)
         if penalty is not None:
             rewards -= penalty.astype(np.float32)
@@ -142,8 +143,8 @@ class SB3VecEnv(VecEnv):
                 entry: dict[str, Any] = {
                     "terminal_observation": self.env.state.final_obs[i].copy(),
                     "TimeLimit.truncated": bool(truncated[i] and not terminated[i]),
-                    "is_success": bool(final_rows[i, K.O_SUCCESS]),
-                    "collision": bool(final_rows[i, K.O_COLLISION]),
+                    "is_success": bool(final_success[i]),
+                    "collision": bool(final_collision[i]),
                     "episode": {
                         "r": float(self._returns[i]),
                         "l": int(self._lengths[i]),
@@ -156,7 +157,7 @@ class SB3VecEnv(VecEnv):
             self._returns[dones] = 0.0
             self._lengths[dones] = 0
         self._obs = obs
-        self._info = {"t": self.env.state.outputs[:, K.O_T].copy()}
+        self._info = {"t": self.env.state.column("t")}
         return obs, rewards, dones, infos
 
     def _step_kernel(
@@ -167,13 +168,12 @@ class SB3VecEnv(VecEnv):
         computes for observations, rewards and flags."""
         state = self.env.state
         state.step_all(validate_actions(actions, self.num_envs), True)
-        done = state.done != 0
-        rows = np.where(done[:, None], state.final_outputs, state.outputs)
+        rows = state.ended_rows()
         return (
             state.obs.copy(),
-            rows[:, K.O_REWARD].copy(),
-            rows[:, K.O_TERMINATED] != 0.0,
-            rows[:, K.O_TRUNCATED] != 0.0,
+            state.column("reward", rows),
+            state.column("terminated", rows),
+            state.column("truncated", rows),
             state.final_outputs,
         )
 

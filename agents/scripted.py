@@ -16,6 +16,7 @@ from agents.base import (
     obstacle_slot,
 )
 from shared_env.model.field import desired_heading, wrap_angle
+from shared_env.sim.layout import ObservationSpec
 
 
 class Idle(BaseOperator):
@@ -64,11 +65,11 @@ class GoalSeeking(StatefulOperator):
         self.bearings = np.zeros((self.delay_steps + 1, n))
 
     def start_episodes(self, mask: np.ndarray, obs: np.ndarray, info: dict[str, Any]) -> None:
-        self.bearings[:, mask] = obs[mask, 6]
+        self.bearings[:, mask] = obs[mask, ObservationSpec.of(obs).target_bearing]
 
     def step_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         slots = self.delay_steps + 1
-        self.bearings[self.cursor % slots] = obs[:, 6]
+        self.bearings[self.cursor % slots] = obs[:, ObservationSpec.of(obs).target_bearing]
         seen = self.bearings[(self.cursor - self.delay_steps) % slots]
         self.cursor += 1
         return self.gain * seen / self.u_h_max
@@ -118,14 +119,16 @@ class WorstCaseAdversary(BaseOperator):
         actions = toward.copy()
         theta = heading(obs)
         clearance, _, radius = obstacle_slot(obs, 0)
+        spec = ObservationSpec.of(obs)
+        xs, ys = obs[:, spec.x], obs[:, spec.y]
         for i in np.flatnonzero(active):
             gx, gy = goals[i, 0], goals[i, 1]
             if not (math.isfinite(gx) and math.isfinite(gy)):
                 continue
             distance = clearance[i] + radius[i]
-            cx = obs[i, 0] + distance * math.cos(theta[i] + bearing[i])
-            cy = obs[i, 1] + distance * math.sin(theta[i] + bearing[i])
-            theta_d = desired_heading(obs[i, 0], obs[i, 1], gx, gy, cx, cy, radius[i])
+            cx = xs[i] + distance * math.cos(theta[i] + bearing[i])
+            cy = ys[i] + distance * math.sin(theta[i] + bearing[i])
+            theta_d = desired_heading(xs[i], ys[i], gx, gy, cx, cy, radius[i])
             theta_tilde = wrap_angle(theta[i] - theta_d)
             actions[i] = 1.0 if theta_tilde >= 0.0 else -1.0
         return actions

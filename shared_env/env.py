@@ -2,78 +2,18 @@
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
+from shared_env.assembly import RewardFn, assemble
 from shared_env.config import EnvConfig
-from shared_env.filters import SafetyFilter, make_filter
-from shared_env.filters.compiled import CompiledFilter
-from shared_env.model.theory import check_guarantees, enforce_guarantees
+from shared_env.filters import SafetyFilter
 from shared_env.scenarios import Episode, Scenario, make_scenario
-from shared_env.sim import kernel as K
+from shared_env.sim.layout import O, ObservationSpec
 from shared_env.sim.state import KernelState, validate_action
-
-RewardFn = Callable[[dict[str, Any]], float]
-
-
-def resolve_config(config: EnvConfig | Mapping[str, Any] | None) -> EnvConfig:
-    """An EnvConfig from None (defaults), a mapping of overrides, or an EnvConfig."""
-    if config is None:
-        return EnvConfig()
-    if isinstance(config, EnvConfig):
-        return config
-    if isinstance(config, Mapping):
-        return EnvConfig.from_mapping(config)
-    raise ValueError(f"config={config!r} is invalid: give a mapping of overrides or an EnvConfig")
-
-
-def resolve_reward(
-    config: EnvConfig, reward: str | RewardFn | None
-) -> tuple[EnvConfig, RewardFn | None]:
-    """Apply ``reward=`` ("operator", "adversary", a callable, or None for the config's kind)."""
-    if reward is None:
-        return config, None
-    if isinstance(reward, str):
-        return config.replace({"reward.kind": reward}), None
-    if callable(reward):
-        return config, reward
-    raise ValueError(f"reward={reward!r} is invalid: 'operator', 'adversary' or a callable")
-
-
-def observation_bounds(k_obstacles: int) -> tuple[np.ndarray, np.ndarray]:
-    """Low and high of the observation Box (see the index table of SharedControlEnv)."""
-    size = K.observation_size(k_obstacles)
-    limit = K.OBS_LIMIT
-    low = np.full(size, -limit, dtype=np.float32)
-    high = np.full(size, limit, dtype=np.float32)
-    low[2:4], high[2:4] = -1.0, 1.0
-    low[4], low[5] = 0.0, 0.0
-    low[6], high[6] = -math.pi, math.pi
-    for k in range(k_obstacles):
-        base = K.OBS_HEAD + K.OBS_PER_OBSTACLE * k
-        low[base + 1], high[base + 1] = -math.pi, math.pi
-        low[base + 2] = 0.0
-    low[-1], high[-1] = 0.0, 1.0
-    return low, high
-
-
-def check_filter_guarantees(
-    config: EnvConfig, safety_filter: SafetyFilter, scenario: Scenario, context: str
-) -> None:
-    """Warn or raise (``config.guarantees``) when the paper's guarantees do not hold."""
-    if not getattr(safety_filter, "paper_guarantees", False):
-        return
-    inflate = config.robot.radius
-    radii = [(ob.r_o + inflate, ob.r_d + inflate) for ob in scenario.obstacles]
-    if scenario.random_obstacles:
-        low, _ = scenario.radius_range
-        radii.append((low + inflate, low + scenario.danger_margin + inflate))
-    enforce_guarantees(check_guarantees(config, radii), config.guarantees, context)
 
 
 class SharedControlEnv(gym.Env):
@@ -190,23 +130,23 @@ class SharedControlEnv(gym.Env):
         render_mode: str | None = None,
         reward: str | RewardFn | None = None,
     ) -> None:
-        self.config, self.reward_fn = resolve_reward(resolve_config(config), reward)
-        self.scenario = make_scenario(scenario)
-        self.safety_filter = make_filter(filter, self.config)
-        if isinstance(self.safety_filter, CompiledFilter):
-            self.safety_filter.config = self.config
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode={render_mode!r} is invalid: choose from "
                 f"{self.metadata['render_modes']}"
             )
+        parts = assemble(scenario, filter, config, reward, "SharedControl-v0")
+        self.config = parts.config
+        self.reward_fn = parts.reward_fn
+        self.scenario = parts.scenario
+        self.safety_filter = parts.safety_filter
+        #: Named slices of the observation (``env.obs_spec.target_bearing``).
+        self.obs_spec: ObservationSpec = parts.obs_spec
+        self.action_space = parts.action_space
+        self.observation_space = parts.observation_space
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.config.dt}
-        check_filter_guarantees(self.config, self.safety_filter, self.scenario, "SharedControl-v0")
         self.state = KernelState(1, self.config, self.safety_filter, self.scenario)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
-        low, high = observation_bounds(self.config.obstacles_observed)
-        self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.episode: Episode | None = None
         self._seeded = False
         self._renderer: Any = None
@@ -243,9 +183,7 @@ class SharedControlEnv(gym.Env):
         self.state.step_one(0, validate_action(action))
         out = self.state.outputs[0]
         info = self.state.info(0)
-        reward = (
-            float(self.reward_fn(info)) if self.reward_fn is not None else float(out[K.O_REWARD])
-        )
+        reward = float(self.reward_fn(info)) if self.reward_fn is not None else float(out[O.REWARD])
         if self._renderer is not None:
             self._renderer.record(self, info)
         if self.render_mode == "human":
@@ -253,8 +191,8 @@ class SharedControlEnv(gym.Env):
         return (
             self.state.obs[0].copy(),
             reward,
-            bool(out[K.O_TERMINATED]),
-            bool(out[K.O_TRUNCATED]),
+            bool(out[O.TERMINATED]),
+            bool(out[O.TRUNCATED]),
             info,
         )
 

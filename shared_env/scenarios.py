@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from shared_env.sim import kernel as K
+from shared_env.sim import layout as L
+from shared_env.sim.layout import SP, I, S
 
 #: Obstacle radius of the paper's experiments (Sec. 4.1).
 PAPER_RADIUS = 0.37
@@ -185,7 +186,7 @@ class Scenario:
         """Write this scenario (with per-episode ``start``/``target`` overrides) for the kernel.
 
         Args:
-            spec_row: one row of the kernel's episode specification (``kernel.SP_*``).
+            spec_row: one row of the kernel's episode specification (``shared_env.sim.layout.SP``).
             fixed_rows: array (>= len(obstacles), 5) receiving the fixed obstacles (radii as
                 given; the kernel adds the robot radius).
             robot_radius: added to every obstacle radius (Sec. 3.1).
@@ -194,22 +195,22 @@ class Scenario:
         start_pose = self.resolve_start(start) if start is not None else self.start
         target_point = _as_point(target, "target") if target is not None else self.target
         spec_row[:] = 0.0
-        spec_row[K.SP_XMIN : K.SP_YMAX + 1] = self.bounds
-        spec_row[K.SP_WALL] = self.wall_margin
-        spec_row[K.SP_MIN_TARGET] = self.min_target_distance
+        spec_row[SP.XMIN : SP.YMAX + 1] = self.bounds
+        spec_row[SP.WALL] = self.wall_margin
+        spec_row[SP.MIN_TARGET] = self.min_target_distance
         if start_pose is not None:
-            spec_row[K.SP_HAS_START] = 1.0
-            spec_row[K.SP_START_X : K.SP_START_THETA + 1] = start_pose
+            spec_row[SP.HAS_START] = 1.0
+            spec_row[SP.START_X : SP.START_THETA + 1] = start_pose
         if target_point is not None:
-            spec_row[K.SP_HAS_TARGET] = 1.0
-            spec_row[K.SP_TARGET_X : K.SP_TARGET_Y + 1] = target_point
-        spec_row[K.SP_N_FIXED] = len(self.obstacles)
-        spec_row[K.SP_N_RANDOM] = self.random_obstacles
-        spec_row[K.SP_R_MIN], spec_row[K.SP_R_MAX] = self.radius_range
-        spec_row[K.SP_DANGER_MARGIN] = self.danger_margin
-        spec_row[K.SP_HYSTERESIS_MARGIN] = self.hysteresis_margin
-        spec_row[K.SP_INFLATE] = robot_radius
-        spec_row[K.SP_GAP] = self.obstacle_gap
+            spec_row[SP.HAS_TARGET] = 1.0
+            spec_row[SP.TARGET_X : SP.TARGET_Y + 1] = target_point
+        spec_row[SP.N_FIXED] = len(self.obstacles)
+        spec_row[SP.N_RANDOM] = self.random_obstacles
+        spec_row[SP.R_MIN], spec_row[SP.R_MAX] = self.radius_range
+        spec_row[SP.DANGER_MARGIN] = self.danger_margin
+        spec_row[SP.HYSTERESIS_MARGIN] = self.hysteresis_margin
+        spec_row[SP.INFLATE] = robot_radius
+        spec_row[SP.GAP] = self.obstacle_gap
         for j, ob in enumerate(self.obstacles):
             fixed_rows[j] = (ob.x, ob.y, ob.r_o, ob.r_d, ob.r_h)
 
@@ -226,22 +227,14 @@ class Scenario:
         episode as the first episode of an environment reset with that seed.
         """
         generator = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-        arrays = K.allocate(1, self.max_obstacles, 2, 0)
-        self.write_spec(arrays["spec"][0], arrays["fixed"][0], robot_radius, start, target)
-        arrays["rng"][0] = np.uint64(generator.integers(0, 2**63))
-        status = K.sample_episode(
-            0,
-            arrays["spec"],
-            arrays["fixed"],
-            arrays["obstacles"],
-            arrays["fstate"],
-            arrays["istate"],
-            arrays["rng"],
-        )
-        raise_for_status(status, self, arrays["spec"][0])
-        return episode_from_arrays(
-            arrays["fstate"][0], arrays["obstacles"][0], int(arrays["istate"][0, K.I_N_OBSTACLES])
-        )
+        from shared_env.sim import kernel as K
+
+        a = K.allocate(1, self.max_obstacles, 2, 0)
+        self.write_spec(a.spec[0], a.fixed[0], robot_radius, start, target)
+        a.rng[0] = np.uint64(generator.integers(0, 2**63))
+        status = K.sample_episode(0, a)
+        raise_for_status(status, self, a.spec[0])
+        return episode_from_arrays(a.fstate[0], a.obstacles[0], int(a.istate[0, I.N_OBSTACLES]))
 
 
 def episode_from_arrays(
@@ -250,31 +243,31 @@ def episode_from_arrays(
     """The Episode held in one env's kernel rows (start = the pose at reset)."""
     return Episode(
         obstacles=obstacle_rows[:n_obstacles].copy(),
-        start=(float(fstate_row[K.S_X]), float(fstate_row[K.S_Y]), float(fstate_row[K.S_THETA])),
-        target=(float(fstate_row[K.S_TARGET_X]), float(fstate_row[K.S_TARGET_Y])),
+        start=(float(fstate_row[S.X]), float(fstate_row[S.Y]), float(fstate_row[S.THETA])),
+        target=(float(fstate_row[S.TARGET_X]), float(fstate_row[S.TARGET_Y])),
         bounds=(
-            float(fstate_row[K.S_XMIN]),
-            float(fstate_row[K.S_XMAX]),
-            float(fstate_row[K.S_YMIN]),
-            float(fstate_row[K.S_YMAX]),
+            float(fstate_row[S.XMIN]),
+            float(fstate_row[S.XMAX]),
+            float(fstate_row[S.YMIN]),
+            float(fstate_row[S.YMAX]),
         ),
     )
 
 
 def raise_for_status(status: int, scenario: Scenario, spec_row: np.ndarray) -> None:
     """Turn a kernel sampling status into a ValueError that names what failed."""
-    if status == K.STATUS_OK:
+    if status == L.STATUS_OK:
         return
-    if status == K.STATUS_START_INSIDE:
-        start = tuple(float(v) for v in spec_row[K.SP_START_X : K.SP_START_THETA + 1])
+    if status == L.STATUS_START_INSIDE:
+        start = tuple(float(v) for v in spec_row[SP.START_X : SP.START_THETA + 1])
         raise ValueError(f"start={start!r} is invalid: it lies inside an obstacle (d < r_o)")
     what = {
-        K.STATUS_NO_START: "no start in the safe set M_s",
-        K.STATUS_NO_TARGET: "no target clear of the obstacles' danger sets",
-        K.STATUS_NO_OBSTACLE: "no place for a random obstacle clear of start, target and others",
+        L.STATUS_NO_START: "no start in the safe set M_s",
+        L.STATUS_NO_TARGET: "no target clear of the obstacles' danger sets",
+        L.STATUS_NO_OBSTACLE: "no place for a random obstacle clear of start, target and others",
     }[status]
     raise ValueError(
-        f"scenario {scenario.name!r}: found {what} in {K.MAX_ATTEMPTS} attempts; "
+        f"scenario {scenario.name!r}: found {what} in {L.MAX_ATTEMPTS} attempts; "
         "enlarge the bounds or reduce the obstacles"
     )
 

@@ -7,23 +7,15 @@ from typing import Any
 
 import numba
 import numpy as np
-from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from shared_env.assembly import RewardFn, assemble
 from shared_env.config import EnvConfig
-from shared_env.env import (
-    RewardFn,
-    check_filter_guarantees,
-    observation_bounds,
-    resolve_config,
-    resolve_reward,
-)
-from shared_env.filters import SafetyFilter, make_filter
-from shared_env.filters.compiled import CompiledFilter
+from shared_env.filters import SafetyFilter
 from shared_env.scenarios import Scenario, make_scenario
-from shared_env.sim import kernel as K
+from shared_env.sim.layout import O, ObservationSpec
 from shared_env.sim.state import KernelState, validate_actions
 
 #: Batch size from which the default is to step envs on several threads.
@@ -80,17 +72,15 @@ class SharedControlVectorEnv(VectorEnv):
             raise ValueError(
                 f"render_mode={render_mode!r} is invalid for the vector env: render a single env"
             )
-        config = resolve_config(config)
-        if max_episode_steps is not None:
-            config = config.replace({"max_steps": int(max_episode_steps)})
-        self.config, self.reward_fn = resolve_reward(config, reward)
-        self.scenario = make_scenario(scenario)
-        self.safety_filter = make_filter(filter, self.config)
-        if isinstance(self.safety_filter, CompiledFilter):
-            self.safety_filter.config = self.config
-        check_filter_guarantees(
-            self.config, self.safety_filter, self.scenario, "SharedControlVectorEnv"
+        parts = assemble(
+            scenario, filter, config, reward, "SharedControlVectorEnv", max_episode_steps
         )
+        self.config = parts.config
+        self.reward_fn = parts.reward_fn
+        self.scenario = parts.scenario
+        self.safety_filter = parts.safety_filter
+        #: Named slices of one env's observation (``env.obs_spec.target_bearing``).
+        self.obs_spec: ObservationSpec = parts.obs_spec
         self.num_envs = num_envs
         self.autoreset_mode = _autoreset_mode(autoreset_mode)
         self.metadata = {
@@ -99,9 +89,8 @@ class SharedControlVectorEnv(VectorEnv):
             "render_fps": 1.0 / self.config.dt,
         }
         self.render_mode = None
-        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
-        low, high = observation_bounds(self.config.obstacles_observed)
-        self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.single_action_space = parts.action_space
+        self.single_observation_space = parts.observation_space
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.state = KernelState(num_envs, self.config, self.safety_filter, self.scenario)
@@ -174,8 +163,8 @@ class SharedControlVectorEnv(VectorEnv):
         if same_step and done.any():
             rows = np.where(done[:, None], state.final_outputs, state.outputs)
         rewards = self._rewards(rows, done if same_step else None)
-        terminated = rows[:, K.O_TERMINATED] != 0.0
-        truncated = rows[:, K.O_TRUNCATED] != 0.0
+        terminated = rows[:, O.TERMINATED] != 0.0
+        truncated = rows[:, O.TRUNCATED] != 0.0
         infos = state.infos()
         if same_step and done.any():
             final_obs = np.full(self.num_envs, None, dtype=object)
@@ -189,7 +178,7 @@ class SharedControlVectorEnv(VectorEnv):
 
     def _rewards(self, rows: np.ndarray, final: np.ndarray | None) -> np.ndarray:
         if self.reward_fn is None:
-            return rows[:, K.O_REWARD].copy()
+            return rows[:, O.REWARD].copy()
         rewards = np.empty(self.num_envs)
         for i in range(self.num_envs):
             use_final = final is not None and final[i]

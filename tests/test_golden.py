@@ -1,4 +1,4 @@
-"""The golden trajectories (tests/golden): every recorded case replays to within 1e-12.
+"""The golden trajectories (tests/golden): every recorded case replays bit for bit.
 
 They pin the behaviour of the single and the vector env over a fixed set of scenarios, filters,
 operators and configurations, so that a change of layout or of the kernel's plumbing cannot
@@ -21,7 +21,7 @@ def _compare(prefix: str, result: dict[str, np.ndarray]) -> None:
         expected = GOLDEN[f"{prefix}_{field}"]
         assert value.shape == expected.shape, f"{prefix}_{field}: shape differs"
         np.testing.assert_allclose(
-            value, expected, rtol=0.0, atol=1e-12, equal_nan=True, err_msg=f"{prefix}_{field}"
+            value, expected, rtol=0.0, atol=0.0, equal_nan=True, err_msg=f"{prefix}_{field}"
         )
 
 

@@ -29,7 +29,7 @@ from agents import (
 )
 from agents.base import BaseOperator
 from agents.human import FAJEN_WARREN_2003, fajen_warren_acceleration, pure_pursuit_curvature
-from shared_env.sim import kernel as K
+from shared_env.sim import layout as K
 
 D = K.observation_size(3)
 

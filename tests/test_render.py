@@ -15,7 +15,7 @@ from script_loading import load_script
 
 from agents import make_operator
 from shared_env import SharedControlEnv
-from shared_env.sim import kernel as K
+from shared_env.sim.layout import I, S
 from shared_env.viz.drawing import arrow_stride, dash_segments, input_arrows, streamlines
 from shared_env.viz.render import (
     FRAME_HEIGHT,
@@ -119,8 +119,8 @@ def test_goal_points_are_recorded_with_their_entry_points_and_drawn():
     assert switches >= 1 and len(renderer.goal_events) == switches
     ex, ey, gx, gy, obstacle = renderer.goal_events[-1]
     f = env.state.fstate[0]
-    assert (ex, ey) == (f[K.S_ENTRY_X], f[K.S_ENTRY_Y])
-    assert (gx, gy) == (f[K.S_GOAL_X], f[K.S_GOAL_Y])
+    assert (ex, ey) == (f[S.ENTRY_X], f[S.ENTRY_Y])
+    assert (gx, gy) == (f[S.GOAL_X], f[S.GOAL_Y])
     row = env.episode.obstacles[obstacle]
     assert math.hypot(ex - row[0], ey - row[1]) <= row[3] + 1e-9  # generated on entering M_d
     frame = env.render()
@@ -133,7 +133,7 @@ def test_goal_points_are_recorded_with_their_entry_points_and_drawn():
 def test_streamlines_are_drawn_only_when_asked():
     env = make_env(scenario="paper-room", render_mode="rgb_array")
     run_until_goal(env, steps=120)
-    assert env.state.istate[0, K.I_ACTIVE] >= 0
+    assert env.state.istate[0, I.ACTIVE] >= 0
     colour = np.array(STREAMLINE)
     plain = env.render()
     renderer_of(env).show_streamlines = True

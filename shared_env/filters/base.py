@@ -7,13 +7,15 @@ the same keys for every filter, so metrics and plots treat all filters alike.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from shared_env.scenarios import Episode
+from shared_env.sim.layout import FILTER_OUTPUTS
 
 
 @dataclass(frozen=True)
@@ -28,37 +30,39 @@ class RobotState:
     t: float
 
 
-@dataclass(frozen=True)
-class FilterStep:
-    """Diagnostics of one filter decision (the keys shared by all filters).
+def _filter_step_class() -> type:
+    """FilterStep's fields: omega, u_h, the goal point, and the table's filter diagnostics."""
+    types = {"float": float, "flag": bool, "zone": str, "index": int}
+    defaults = {"zone": "safe", "theta_d": math.nan, "theta_tilde": math.nan}
+    fields: list[tuple[str, type, Any]] = [
+        ("omega", float, dataclasses.field()),
+        ("u_h", float, dataclasses.field()),
+    ]
+    doc = [
+        "Diagnostics of one filter decision (the keys shared by all filters).",
+        "",
+        "Attributes:",
+        "    omega: commanded rate before actuator limits (rad/s).",
+        "    u_h: the operator's rate (rad/s).",
+    ]
+    for output in FILTER_OUTPUTS:
+        if not output.step_field:
+            continue
+        kind = types[output.kind]
+        default = defaults.get(output.info, kind(output.default))
+        fields.append((output.info, kind, dataclasses.field(default=default)))
+        doc.append(f"    {output.info}: {output.doc}.")
+    fields.append(("goal_point", tuple, dataclasses.field(default=(math.nan, math.nan))))
+    doc.append("    goal_point: (x, y) of the field's sink, NaN when none is set.")
+    cls = dataclasses.make_dataclass("FilterStep", fields, frozen=True)
+    cls.__module__ = __name__
+    cls.__doc__ = "\n".join(doc)
+    return cls
 
-    Attributes:
-        omega: commanded rate before actuator limits (rad/s).
-        u_h: the operator's rate (rad/s).
-        u_a: the autonomy's rate (rad/s), 0 where it has no authority.
-        k_s: the autonomy's share of authority in [0, 1] (Eq. 2).
-        zone: "safe", "hysteresis" or "danger".
-        active_obstacle: index of the obstacle the filter acts on, -1 if none.
-        goal_point: (x, y) of the field's sink, NaN when none is set.
-        theta_d: desired heading (rad); reported as 0 when no field is active.
-        theta_tilde: heading error theta - theta_d (rad); reported as 0 when no field is active.
-        adversarial: sgn(u_h) == sgn(theta_tilde) != 0.
-        feasible: the filter found a command meeting its own constraints.
-        fallback: the command came from the filter's fallback rule.
-    """
 
-    omega: float
-    u_h: float
-    u_a: float = 0.0
-    k_s: float = 0.0
-    zone: str = "safe"
-    active_obstacle: int = -1
-    goal_point: tuple[float, float] = (math.nan, math.nan)
-    theta_d: float = math.nan
-    theta_tilde: float = math.nan
-    adversarial: bool = False
-    feasible: bool = True
-    fallback: bool = False
+#: One filter decision: ``FilterStep(omega, u_h, u_a=..., k_s=..., zone=..., ...)``. Its fields
+#: after omega and u_h are the filter diagnostics of :data:`shared_env.sim.layout.OUTPUTS`.
+FilterStep = _filter_step_class()
 
 
 @runtime_checkable

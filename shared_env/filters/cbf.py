@@ -9,8 +9,21 @@ import numpy as np
 
 from shared_env.config import EnvConfig
 from shared_env.filters.compiled import CompiledFilter
-from shared_env.model.cbf import FALLBACK_NAMES
-from shared_env.sim import kernel as K
+from shared_env.model.allocation import update_allocation
+from shared_env.model.cbf import FALLBACK_NAMES, safe_rate
+from shared_env.sim.jit import jit
+from shared_env.sim.layout import I, O, P, S, filter_param
+
+#: Kernel code of this filter (``P.FILTER``).
+CODE = 3
+
+#: The filter's settings in its parameter block.
+LOOKAHEAD = filter_param(0)
+GAIN = filter_param(1)
+MARGIN = filter_param(2)
+FALLBACK = filter_param(3)
+FALLBACK_RATE = filter_param(4)
+RATE_LIMIT = filter_param(5)
 
 #: Defaults of the CBF filter (see :class:`CBFFilter`).
 DEFAULT_LOOKAHEAD = 0.2
@@ -19,6 +32,52 @@ DEFAULT_MARGIN = 0.02
 DEFAULT_FALLBACK = "nearest"
 DEFAULT_FALLBACK_RATE = 2.0
 DEFAULT_RATE_LIMIT = 4.0
+
+
+@jit
+def step(i: int, u_h: float, a, distances) -> float:
+    """The CBF decision for env i on its measured pose; returns omega.
+
+    k_s is 1 on steps where the filter changed u_h (the rate is then the autonomy's, u_a) and 0
+    where u_h passed unchanged, so omega = k_s u_a + (1 - k_s) u_h (Eq. 2) holds exactly.
+    """
+    params = a.params
+    n = a.istate[i, I.N_OBSTACLES]
+    _, _, _, zone = update_allocation(
+        distances,
+        a.obstacles[i],
+        n,
+        a.istate[i, I.ACTIVE],
+        params[P.BETA],
+        params[P.GAMMA],
+        params[P.EPS],
+        True,
+    )
+    a.istate[i, I.ACTIVE] = -1
+    omega, feasible, fallback, binding = safe_rate(
+        a.fstate[i, S.MEAS_X],
+        a.fstate[i, S.MEAS_Y],
+        a.fstate[i, S.MEAS_THETA],
+        a.fstate[i, S.V],
+        u_h,
+        a.obstacles[i],
+        n,
+        params[LOOKAHEAD],
+        params[GAIN],
+        params[MARGIN],
+        min(params[P.OMEGA_MAX], params[RATE_LIMIT]),
+        int(params[FALLBACK]),
+        params[FALLBACK_RATE],
+    )
+    out = a.outputs[i]
+    changed = omega != u_h
+    out[O.K_S] = 1.0 if changed else 0.0
+    out[O.U_A] = omega if changed else 0.0
+    out[O.ZONE] = zone
+    out[O.ACTIVE] = binding
+    out[O.FEASIBLE] = 1.0 if feasible else 0.0
+    out[O.FALLBACK] = 1.0 if fallback else 0.0
+    return omega
 
 
 class CBFFilter(CompiledFilter):
@@ -59,6 +118,7 @@ class CBFFilter(CompiledFilter):
     """
 
     name = "cbf"
+    code = CODE
 
     def __init__(
         self,
@@ -95,16 +155,13 @@ class CBFFilter(CompiledFilter):
         self.rate_limit = float(rate_limit)
         self.name = name
 
-    def write_params(self, params: np.ndarray) -> None:
-        params[K.P_FILTER] = K.FILTER_CBF
-        params[K.P_HYSTERESIS] = 1.0
-        params[K.P_ALLOCATION] = K.ALLOCATION_PAPER
-        params[K.P_CBF_LOOKAHEAD] = self.lookahead
-        params[K.P_CBF_GAIN] = self.gain
-        params[K.P_CBF_MARGIN] = self.margin
-        params[K.P_CBF_FALLBACK] = FALLBACK_NAMES.index(self.fallback)
-        params[K.P_CBF_FALLBACK_RATE] = self.fallback_rate
-        params[K.P_CBF_RATE_LIMIT] = self.rate_limit
+    def write_settings(self, params: np.ndarray) -> None:
+        params[LOOKAHEAD] = self.lookahead
+        params[GAIN] = self.gain
+        params[MARGIN] = self.margin
+        params[FALLBACK] = FALLBACK_NAMES.index(self.fallback)
+        params[FALLBACK_RATE] = self.fallback_rate
+        params[RATE_LIMIT] = self.rate_limit
 
     def describe(self) -> dict[str, Any]:
         return {

@@ -1,20 +1,203 @@
-"""The paper's shared controller as a filter, with its ablations (Eq. 2, 12-16, Sec. 3.4)."""
+"""The paper's shared controller as a filter, with its ablations (Eq. 2, 12-16, Sec. 3.4).
+
+:func:`step` is the compiled decision the kernel runs for :class:`HarmonicFilter`;
+the class writes its settings into the filter's parameter block (``P.FILTER_0`` onward).
+"""
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
 from shared_env.config import EnvConfig
 from shared_env.filters.compiled import CompiledFilter
-from shared_env.sim import kernel as K
+from shared_env.model.allocation import OB_RO, OB_X, OB_Y, ZONE_DANGER, update_allocation
+from shared_env.model.control import is_adversarial, shared_command
+from shared_env.model.field import (
+    heading_from_field,
+    heading_rate_cs,
+    obstacle_charge,
+    sink_terms,
+    source_terms,
+)
+from shared_env.model.goal import goal_point
+from shared_env.sim.jit import jit
+from shared_env.sim.layout import I, O, P, S, filter_param
 
+#: Kernel code of this filter (``P.FILTER``).
+CODE = 1
+
+#: The filter's settings in its parameter block.
+HYSTERESIS = filter_param(0)
+ALLOCATION = filter_param(1)
+ALLOCATION_CONST = filter_param(2)
+SUPERPOSE = filter_param(3)
+ROBUST = filter_param(4)
+
+#: Allocation modes: the paper's k_s, a constant wherever the field is on, or traded 0/1.
+ALLOCATION_PAPER = 0
+ALLOCATION_FIXED = 1
+ALLOCATION_TRADED = 2
 _ALLOCATIONS = {
-    "paper": K.ALLOCATION_PAPER,
-    "fixed": K.ALLOCATION_FIXED,
-    "traded": K.ALLOCATION_TRADED,
+    "paper": ALLOCATION_PAPER,
+    "fixed": ALLOCATION_FIXED,
+    "traded": ALLOCATION_TRADED,
 }
+
+
+@jit
+def allocation_weight(k_s_paper: float, zone: int, params) -> float:
+    """The allocation actually used: the paper's k_s, a constant in M_d, or traded 0/1."""
+    mode = int(params[ALLOCATION])
+    if mode == ALLOCATION_PAPER or k_s_paper <= 0.0:
+        return k_s_paper
+    if mode == ALLOCATION_FIXED:
+        return params[ALLOCATION_CONST]
+    return 1.0 if zone == ZONE_DANGER else 0.0
+
+
+@jit
+def field_heading(px, py, cos_t, sin_t, v, gx, gy, obstacles, n_obstacles, active, superpose):
+    """theta_d and theta_d_dot (Eq. 4, 8) at p for the active obstacle's field, or all fields
+    superposed.
+
+    ``cos_t``, ``sin_t``: cosine and sine of the measured heading (for Eq. 8).
+    """
+    fx, fy, jxx, jxy, jyy = sink_terms(px, py, gx, gy)
+    for j in range(n_obstacles):
+        if j == active or superpose:
+            cx = obstacles[j, OB_X]
+            cy = obstacles[j, OB_Y]
+            q = obstacle_charge(obstacles[j, OB_RO], math.hypot(cx - gx, cy - gy))
+            sx, sy, sxx, sxy, syy = source_terms(px, py, cx, cy, q)
+            fx += sx
+            fy += sy
+            jxx += sxx
+            jxy += sxy
+            jyy += syy
+    theta_d, dtheta_dx, dtheta_dy = heading_from_field(fx, fy, jxx, jxy, jyy)
+    return theta_d, heading_rate_cs(dtheta_dx, dtheta_dy, v, cos_t, sin_t)
+
+
+@jit
+def singular_perturbation(px, py, gx, gy, cx, cy, band, magnitude) -> float:
+    """A small turn off the singular line through g and c on the saddle's side (Sec. 3.2).
+
+    Within ``band`` metres of the line, beyond the obstacle centre as seen from the goal, the
+    rate ``-magnitude * sgn(e)`` (e the signed offset, sgn(0) taken as +1) turns the robot away
+    from the line so that theta_d stays trackable with finite effort.
+    """
+    ux = cx - gx
+    uy = cy - gy
+    norm = math.sqrt(ux * ux + uy * uy)
+    ux /= norm
+    uy /= norm
+    rx = px - cx
+    ry = py - cy
+    if rx * ux + ry * uy <= 0.0:
+        return 0.0
+    offset = rx * -uy + ry * ux
+    if abs(offset) >= band:
+        return 0.0
+    return -magnitude if offset >= 0.0 else magnitude
+
+
+@jit
+def step(i: int, u_h: float, a, distances) -> float:
+    """The shared controller's decision for env i on its measured pose; returns omega.
+
+    Zones and switching (Eq. 9-16, Sec. 3.4), a goal point on switching (Sec. 3.3), the field's
+    heading (Eq. 3-8), omega = k_s u_a + (1 - k_s) u_h (Eq. 2, 12) and the singular-line turn
+    (Sec. 3.2). Writes the filter's diagnostics into ``a.outputs[i]``.
+    """
+    out = a.outputs[i]
+    params = a.params
+    fstate = a.fstate
+    istate = a.istate
+    obstacles = a.obstacles[i]
+    px = fstate[i, S.MEAS_X]
+    py = fstate[i, S.MEAS_Y]
+    theta = fstate[i, S.MEAS_THETA]
+    v = fstate[i, S.V]
+    n = istate[i, I.N_OBSTACLES]
+    active, switched, k_s, zone = update_allocation(
+        distances,
+        obstacles,
+        n,
+        istate[i, I.ACTIVE],
+        params[P.BETA],
+        params[P.GAMMA],
+        params[P.EPS],
+        params[HYSTERESIS] > 0.0,
+    )
+    k_s = allocation_weight(k_s, zone, params)
+    istate[i, I.ACTIVE] = active
+    if switched:
+        gx, gy = goal_point(
+            px,
+            py,
+            theta,
+            v,
+            a.history[i],
+            istate[i, I.HIST_COUNT],
+            istate[i, I.HIST_HEAD],
+            int(params[P.DEGREE]),
+            params[P.HORIZON],
+            obstacles,
+            n,
+            a.work[i],
+            params[P.GOAL_CLEARANCE],
+        )
+        fstate[i, S.GOAL_X] = gx
+        fstate[i, S.GOAL_Y] = gy
+        fstate[i, S.ENTRY_X] = px
+        fstate[i, S.ENTRY_Y] = py
+        istate[i, I.GOAL_EVENTS] += 1
+        out[O.GOAL_SWITCHED] = 1.0
+    out[O.K_S] = k_s
+    out[O.ZONE] = zone
+    out[O.ACTIVE] = active
+    if active < 0:
+        return u_h
+    gx = fstate[i, S.GOAL_X]
+    gy = fstate[i, S.GOAL_Y]
+    theta_d, theta_d_dot = field_heading(
+        px,
+        py,
+        math.cos(theta),
+        math.sin(theta),
+        v,
+        gx,
+        gy,
+        obstacles,
+        n,
+        active,
+        params[SUPERPOSE] > 0.0,
+    )
+    k_a2 = params[P.K_A2] if params[ROBUST] > 0.0 else 0.0
+    omega, u_a, theta_tilde = shared_command(
+        theta, theta_d, theta_d_dot, u_h, k_s, params[P.K_A1], k_a2, params[P.ALPHA]
+    )
+    out[O.THETA_D] = theta_d
+    out[O.THETA_TILDE] = theta_tilde
+    out[O.ADVERSARIAL] = 1.0 if is_adversarial(u_h, theta_tilde) else 0.0
+    out[O.U_A] = u_a
+    if k_s > 0.0 and params[P.PERTURBATION] > 0.0:
+        bump = singular_perturbation(
+            px,
+            py,
+            gx,
+            gy,
+            obstacles[active, OB_X],
+            obstacles[active, OB_Y],
+            params[P.BAND],
+            params[P.PERTURBATION],
+        )
+        out[O.PERTURBATION] = bump
+        omega += bump
+    return omega
 
 
 class HarmonicFilter(CompiledFilter):
@@ -29,11 +212,12 @@ class HarmonicFilter(CompiledFilter):
             the named filter "traded") gives a rate that ignores u_h there.
         allocation_constant: the constant of the "fixed" allocation, in (0, 1].
         superpose: use all obstacles' charges at once instead of the active obstacle's only.
-        robust: keep the robust term of Eq. (12) (False sets k_a2 = 0).
+        robust: keep the robust term of Eq. (12) (False: k_a2 = 0).
         name: the name reported in results.
     """
 
     name = "harmonic"
+    code = CODE
     paper_guarantees = True
 
     def __init__(
@@ -66,14 +250,12 @@ class HarmonicFilter(CompiledFilter):
             self.hysteresis and allocation == "paper" and not superpose and robust
         )
 
-    def write_params(self, params: np.ndarray) -> None:
-        params[K.P_FILTER] = K.FILTER_HARMONIC
-        params[K.P_HYSTERESIS] = 1.0 if self.hysteresis else 0.0
-        params[K.P_ALLOCATION] = _ALLOCATIONS[self.allocation]
-        params[K.P_ALLOCATION_CONST] = self.allocation_constant
-        params[K.P_SUPERPOSE] = 1.0 if self.superpose else 0.0
-        if not self.robust:
-            params[K.P_K_A2] = 0.0
+    def write_settings(self, params: np.ndarray) -> None:
+        params[HYSTERESIS] = 1.0 if self.hysteresis else 0.0
+        params[ALLOCATION] = _ALLOCATIONS[self.allocation]
+        params[ALLOCATION_CONST] = self.allocation_constant
+        params[SUPERPOSE] = 1.0 if self.superpose else 0.0
+        params[ROBUST] = 1.0 if self.robust else 0.0
 
     def describe(self) -> dict[str, Any]:
         return {

@@ -1,9 +1,9 @@
 """Python side of the kernel state: loading episodes, running Python filters, reading results.
 
 :class:`KernelState` owns the preallocated arrays of :mod:`shared_env.sim.kernel` for N
-environments.
-The single env uses N = 1, the vector env N = num_envs; both load episodes, step and read info
-through the methods here, so the two cannot drift apart.
+environments. The single env uses N = 1, the vector env N = num_envs; both load episodes, step
+and read info through the methods here, so the two cannot drift apart. The info keys and their
+columns come from the output table of :mod:`shared_env.sim.layout`.
 """
 
 from __future__ import annotations
@@ -20,45 +20,24 @@ from shared_env.filters.compiled import CompiledFilter
 from shared_env.model.allocation import ZONE_NAMES
 from shared_env.scenarios import Episode, Scenario, episode_from_arrays, raise_for_status
 from shared_env.sim import kernel as K
+from shared_env.sim.layout import (
+    FILTER_OUTPUTS,
+    INFO_OUTPUTS,
+    REWARD_OUTPUTS,
+    STATE_INFO,
+    I,
+    O,
+    S,
+    make_params,
+)
 
 _ZONE_ARRAY = np.array(ZONE_NAMES)
-
-#: Scalar info keys and the kernel output column each is read from.
-INFO_COLUMNS: dict[str, int] = {
-    "t": K.O_T,
-    "u_h": K.O_U_H,
-    "u_a": K.O_U_A,
-    "omega_command": K.O_OMEGA_CMD,
-    "omega": K.O_OMEGA,
-    "k_s": K.O_K_S,
-    "theta_d": K.O_THETA_D,
-    "theta_tilde": K.O_THETA_TILDE,
-    "clearance": K.O_CLEARANCE,
-    "step_clearance": K.O_ARC_CLEARANCE,
-    "step_center_distance": K.O_ARC_CENTER_DISTANCE,
-    "target_distance": K.O_TARGET_DISTANCE,
-    "v": K.O_V,
-    "perturbation": K.O_PERTURBATION,
-}
-FLAG_COLUMNS: dict[str, int] = {
-    "adversarial": K.O_ADVERSARIAL,
-    "collision": K.O_COLLISION,
-    "success": K.O_SUCCESS,
-    "out_of_bounds": K.O_OUT_OF_BOUNDS,
-    "goal_switched": K.O_GOAL_SWITCHED,
-    "feasible": K.O_FEASIBLE,
-    "fallback": K.O_FALLBACK,
-}
-REWARD_COLUMNS: dict[str, int] = {
-    "progress": K.O_R_PROGRESS,
-    "reach": K.O_R_REACH,
-    "collision": K.O_R_COLLISION,
-    "out_of_bounds": K.O_R_OUT_OF_BOUNDS,
-    "time": K.O_R_TIME,
-    "intervention": K.O_R_INTERVENTION,
-    "closing": K.O_R_CLOSING,
-}
 _ZONE_CODES = {name: code for code, name in enumerate(ZONE_NAMES)}
+#: Info keys by how they are read from their output column.
+_FLOAT_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "float"}
+_FLAG_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "flag"}
+_ZONE_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "zone"}
+_INDEX_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "index"}
 
 
 def validate_action(action: Any) -> float:
@@ -97,6 +76,9 @@ class KernelState:
     Each env draws its episodes with the compiled sampler from its own random stream
     (``rng[i]``), seeded by :meth:`seed`; the same stream then feeds the sensor noise. So env i of
     a batch seeded with s + i, and a single env seeded with s, produce the same episodes.
+
+    The arrays are :attr:`arrays` (:data:`shared_env.sim.kernel.KernelArrays`), each also an
+    attribute of its own (``state.fstate``, ``state.outputs``, ...).
     """
 
     def __init__(
@@ -114,48 +96,35 @@ class KernelState:
         self.filters = [safety_filter] + [
             copy.deepcopy(safety_filter) for _ in range(n_envs - 1 if not self.compiled else 0)
         ]
-        self.params = K.make_params(config, safety_filter if self.compiled else None)
+        self._params = make_params(config, safety_filter if self.compiled else None)
         self.max_obstacles = max(scenario.max_obstacles, 1)
         self._allocate()
         self.scenarios: list[Scenario] = [scenario] * n_envs
         for i in range(n_envs):
             self.write_spec(i, scenario)
-        self.done = np.zeros(n_envs, dtype=np.uint8)
-        self.status = np.zeros(n_envs, dtype=np.int64)
-        self.final_obs = np.zeros_like(self.obs)
-        self.final_outputs = np.zeros_like(self.outputs)
-        self.final_fstate = np.zeros_like(self.fstate)
 
     def _allocate(self) -> None:
+        """(Re)allocate the kernel arrays for ``max_obstacles``, keeping what the old ones held."""
         old = getattr(self, "arrays", None)
-        self.arrays = K.allocate(
+        arrays = K.allocate(
             self.n_envs,
             self.max_obstacles,
             self.config.controller.history,
             self.config.obstacles_observed,
         )
+        arrays.params[:] = self._params
         if old is not None:
-            for key in ("fstate", "istate", "history", "rng", "outputs", "obs", "spec"):
-                self.arrays[key][...] = old[key]
-            n = old["obstacles"].shape[1]
-            self.arrays["obstacles"][:, :n] = old["obstacles"]
-            self.arrays["fixed"][:, :n] = old["fixed"]
-            self.arrays["scratch"][:, :, :n] = old["scratch"]
-        for key, value in self.arrays.items():
-            setattr(self, key, value)
-        # The per-env arrays of kernel.step_env, in its argument order.
-        self._step_arrays = (
-            self.fstate,
-            self.istate,
-            self.obstacles,
-            self.history,
-            self.scratch,
-            self.work,
-            self.rng,
-            self.outputs,
-            self.params,
-            self.obs,
-        )
+            for key in arrays._fields:
+                new, previous = getattr(arrays, key), getattr(old, key)
+                if new.shape == previous.shape:
+                    new[...] = previous
+            n = old.obstacles.shape[1]
+            arrays.obstacles[:, :n] = old.obstacles
+            arrays.fixed[:, :n] = old.fixed
+            arrays.scratch[:, :, :n] = old.scratch
+        self.arrays = arrays
+        for key in arrays._fields:
+            setattr(self, key, getattr(arrays, key))
 
     # --- episodes -------------------------------------------------------------------------
     def write_spec(self, i: int, scenario: Scenario, start: Any = None, target: Any = None) -> None:
@@ -176,19 +145,7 @@ class KernelState:
         one_off = start is not None or target is not None
         if one_off:
             self.write_spec(i, self.scenarios[i], start, target)
-        status = K.reset_episode(
-            i,
-            self.spec,
-            self.fixed,
-            self.fstate,
-            self.istate,
-            self.obstacles,
-            self.scratch,
-            self.rng,
-            self.outputs,
-            self.params,
-            self.obs,
-        )
+        status = K.reset_episode(i, self.arrays)
         spec_row = self.spec[i].copy()
         if one_off:
             self.write_spec(i, self.scenarios[i])
@@ -203,7 +160,7 @@ class KernelState:
     def episode(self, i: int) -> Episode:
         """The episode env i is running."""
         return episode_from_arrays(
-            self.fstate[i], self.obstacles[i], int(self.istate[i, K.I_N_OBSTACLES])
+            self.fstate[i], self.obstacles[i], int(self.istate[i, I.N_OBSTACLES])
         )
 
     # --- stepping ---------------------------------------------------------------------------
@@ -211,38 +168,26 @@ class KernelState:
         """The pose a filter sees (measured, or the true pose at reset)."""
         f = self.fstate[i]
         if measured:
-            x, y, theta = f[K.S_MEAS_X], f[K.S_MEAS_Y], f[K.S_MEAS_THETA]
+            x, y, theta = f[S.MEAS_X], f[S.MEAS_Y], f[S.MEAS_THETA]
         else:
-            x, y, theta = f[K.S_X], f[K.S_Y], f[K.S_THETA]
+            x, y, theta = f[S.X], f[S.Y], f[S.THETA]
         return RobotState(
-            float(x), float(y), float(theta), float(f[K.S_V]), float(f[K.S_OMEGA]), float(f[K.S_T])
+            float(x), float(y), float(theta), float(f[S.V]), float(f[S.OMEGA]), float(f[S.T])
         )
 
     def step_one(self, i: int, action: float) -> None:
         """One control period of env i (compiled filter in the kernel, else the Python filter)."""
         if self.compiled:
-            K.step_env(i, action, *self._step_arrays)
+            K.step_env(i, action, self.arrays)
             return
         u_h = self.config.U_h * min(1.0, max(-1.0, action))
-        K.measure(i, self.fstate, self.istate, self.history, self.rng, self.params)
+        K.measure(i, self.arrays)
         omega, step = self.filters[i](self.robot_state(i), u_h, self.config.dt)
         omega = float(omega)
         if not math.isfinite(omega):
             raise ValueError(f"filter {self.filters[i]!r} returned omega={omega!r}: must be finite")
         self.write_filter_step(i, step)
-        K.advance(
-            i,
-            u_h,
-            omega,
-            self.fstate,
-            self.istate,
-            self.obstacles,
-            self.scratch,
-            self.rng,
-            self.outputs,
-            self.params,
-            self.obs,
-        )
+        K.advance(i, u_h, omega, self.arrays)
 
     def step_all(self, actions: np.ndarray, same_step: bool, parallel: bool = False) -> None:
         """One control period of every env with autoreset (see :func:`kernel.step_batch`).
@@ -254,18 +199,7 @@ class KernelState:
         mode = K.AUTORESET_SAME_STEP if same_step else K.AUTORESET_NEXT_STEP
         if self.compiled:
             step = K.step_batch if parallel else K.step_batch_serial
-            step(
-                actions,
-                mode,
-                self.done,
-                self.status,
-                self.final_obs,
-                self.final_outputs,
-                self.final_fstate,
-                self.spec,
-                self.fixed,
-                *self._step_arrays,
-            )
+            step(actions, mode, self.arrays)
             if self.status.any():
                 for i in np.flatnonzero(self.status):
                     raise_for_status(int(self.status[i]), self.scenarios[i], self.spec[i])
@@ -276,7 +210,7 @@ class KernelState:
                 self.done[i] = 0
                 continue
             self.step_one(i, float(actions[i]))
-            ended = bool(self.outputs[i, K.O_TERMINATED] or self.outputs[i, K.O_TRUNCATED])
+            ended = bool(self.outputs[i, O.TERMINATED] or self.outputs[i, O.TRUNCATED])
             self.done[i] = ended
             if ended and same_step:
                 self.final_obs[i] = self.obs[i]
@@ -285,36 +219,77 @@ class KernelState:
                 self.reset(i)
 
     def write_filter_step(self, i: int, step: FilterStep) -> None:
-        """Copy a Python filter's diagnostics into the kernel's output row i."""
+        """Copy a Python filter's diagnostics into the kernel's output row i.
+
+        The fields of :class:`FilterStep` go to their columns and the table's other filter
+        outputs to their defaults; theta_d and theta_tilde are reported as 0 when no field is
+        active, as the compiled filters do.
+        """
         out = self.outputs[i]
-        out[K.O_U_A] = step.u_a
-        out[K.O_K_S] = step.k_s
-        out[K.O_ZONE] = _ZONE_CODES[step.zone]
-        out[K.O_ACTIVE] = step.active_obstacle
         active = step.active_obstacle >= 0
-        out[K.O_THETA_D] = step.theta_d if active else 0.0
-        out[K.O_THETA_TILDE] = step.theta_tilde if active else 0.0
-        out[K.O_ADVERSARIAL] = float(step.adversarial)
-        out[K.O_FEASIBLE] = float(step.feasible)
-        out[K.O_FALLBACK] = float(step.fallback)
-        out[K.O_GOAL_SWITCHED] = 0.0
-        out[K.O_PERTURBATION] = 0.0
-        self.fstate[i, K.S_GOAL_X], self.fstate[i, K.S_GOAL_Y] = step.goal_point
+        for output in FILTER_OUTPUTS:
+            column = O[output.slot]
+            if not output.step_field:
+                out[column] = output.default
+                continue
+            value = getattr(step, output.info)
+            if output.kind == "zone":
+                value = _ZONE_CODES[value]
+            elif output.info in ("theta_d", "theta_tilde") and not active:
+                value = 0.0
+            out[column] = float(value)
+        self.fstate[i, S.GOAL_X], self.fstate[i, S.GOAL_Y] = step.goal_point
 
     # --- reading ------------------------------------------------------------------------------
+    def column(self, key: str, rows: np.ndarray | None = None) -> np.ndarray:
+        """One output of every env as an array: an info key (``"success"``), or ``"reward"``,
+        ``"terminated"``, ``"truncated"``; from ``rows`` (N, N_OUTPUTS) if given."""
+        rows = self.outputs if rows is None else rows
+        if key in INFO_OUTPUTS:
+            col, kind = INFO_OUTPUTS[key]
+        elif key.upper() in O.__members__:
+            col, kind = O[key.upper()], "flag" if key in ("terminated", "truncated") else "float"
+        else:
+            raise KeyError(f"output {key!r} is unknown")
+        values = rows[:, col]
+        return values != 0.0 if kind == "flag" else values.copy()
+
+    def ended_rows(self) -> np.ndarray:
+        """Output rows of the last step: for envs that ended in a SAME_STEP batch, their final
+        rows (before the reset), else the current ones."""
+        done = self.done != 0
+        if not done.any():
+            return self.outputs
+        return np.where(done[:, None], self.final_outputs, self.outputs)
+
+    def pose(self, i: int) -> tuple[float, float, float]:
+        """Env i's true pose (x, y, theta)."""
+        f = self.fstate[i]
+        return float(f[S.X]), float(f[S.Y]), float(f[S.THETA])
+
+    def time(self, i: int) -> float:
+        """Env i's time in its episode (s)."""
+        return float(self.fstate[i, S.T])
+
+    def entry_point(self, i: int) -> tuple[float, float]:
+        """Where env i's current goal point was generated (NaN before the first)."""
+        return float(self.fstate[i, S.ENTRY_X]), float(self.fstate[i, S.ENTRY_Y])
+
     def info(self, i: int, final: bool = False) -> dict[str, Any]:
         """The info dict of env i (fresh objects on every call); ``final``: of its ended episode."""
         out = (self.final_outputs if final else self.outputs)[i].tolist()
         f = (self.final_fstate if final else self.fstate)[i]
-        info: dict[str, Any] = {key: out[col] for key, col in INFO_COLUMNS.items()}
-        for key, col in FLAG_COLUMNS.items():
+        info: dict[str, Any] = {key: out[col] for key, col in _FLOAT_INFO.items()}
+        for key, col in _FLAG_INFO.items():
             info[key] = out[col] != 0.0
-        info["zone"] = ZONE_NAMES[int(out[K.O_ZONE])]
-        info["active_obstacle"] = int(out[K.O_ACTIVE])
-        goal_x = float(f[K.S_GOAL_X])
-        info["goal_point"] = None if math.isnan(goal_x) else (goal_x, float(f[K.S_GOAL_Y]))
-        info["pose"] = (float(f[K.S_X]), float(f[K.S_Y]), float(f[K.S_THETA]))
-        info["reward_terms"] = {key: out[col] for key, col in REWARD_COLUMNS.items()}
+        for key, col in _ZONE_INFO.items():
+            info[key] = ZONE_NAMES[int(out[col])]
+        for key, col in _INDEX_INFO.items():
+            info[key] = int(out[col])
+        goal_x, goal_y = STATE_INFO["goal_point"]
+        info["goal_point"] = None if math.isnan(f[goal_x]) else (float(f[goal_x]), float(f[goal_y]))
+        info["pose"] = tuple(float(f[col]) for col in STATE_INFO["pose"])
+        info["reward_terms"] = {key: out[col] for key, col in REWARD_OUTPUTS.items()}
         return info
 
     def infos(
@@ -334,21 +309,21 @@ class KernelState:
             mask = np.ones(self.n_envs, dtype=bool)
         columns = outputs.T.copy()
         infos: dict[str, Any] = {}
-        for key, col in INFO_COLUMNS.items():
+        for key, col in _FLOAT_INFO.items():
             infos[key] = columns[col]
-            infos["_" + key] = mask
-        for key, col in FLAG_COLUMNS.items():
+        for key, col in _FLAG_INFO.items():
             infos[key] = columns[col] != 0.0
-            infos["_" + key] = mask
-        infos["zone"] = _ZONE_ARRAY[columns[K.O_ZONE].astype(np.int64)]
-        infos["active_obstacle"] = columns[K.O_ACTIVE].astype(np.int64)
-        infos["goal_point"] = fstate[:, K.S_GOAL_X : K.S_GOAL_Y + 1].copy()
-        infos["pose"] = fstate[:, K.S_X : K.S_THETA + 1].copy()
-        for key in ("zone", "active_obstacle", "goal_point", "pose", "reward_terms"):
-            infos["_" + key] = mask
+        for key, col in _ZONE_INFO.items():
+            infos[key] = _ZONE_ARRAY[columns[col].astype(np.int64)]
+        for key, col in _INDEX_INFO.items():
+            infos[key] = columns[col].astype(np.int64)
+        for key, cols in STATE_INFO.items():
+            infos[key] = fstate[:, list(cols)]
         terms: dict[str, Any] = {}
-        for key, col in REWARD_COLUMNS.items():
+        for key, col in REWARD_OUTPUTS.items():
             terms[key] = columns[col]
             terms["_" + key] = mask
         infos["reward_terms"] = terms
+        for key in list(infos):
+            infos["_" + key] = mask
         return infos

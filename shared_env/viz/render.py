@@ -32,7 +32,6 @@ import numpy as np
 
 from shared_env.analysis.io import atomic_write_bytes
 from shared_env.model.allocation import OB_RD, OB_RH, OB_RO, OB_X, OB_Y
-from shared_env.sim import kernel as K
 from shared_env.viz.drawing import arrow_stride, dash_segments, input_arrows, streamlines
 
 #: Colours (RGB).
@@ -125,8 +124,7 @@ class Renderer:
         self.inputs.append(float(info["u_h"]))
         self.poses.append(tuple(float(v) for v in info["pose"]))
         if info.get("goal_switched") and info.get("goal_point") is not None:
-            f = env.state.fstate[0]
-            entry_x, entry_y = float(f[K.S_ENTRY_X]), float(f[K.S_ENTRY_Y])
+            entry_x, entry_y = env.state.entry_point(0)
             if not math.isfinite(entry_x) and previous is not None:
                 entry_x, entry_y = previous[0], previous[1]
             gx, gy = info["goal_point"]
@@ -260,8 +258,7 @@ class Renderer:
 
         sx, sy, _ = self.poses[0] if self.poses else episode.start
         pygame.draw.circle(surface, TRAJECTORY, to_px(sx, sy), 6, 2)
-        f = env.state.fstate[0]
-        x, y, theta = float(f[K.S_X]), float(f[K.S_Y]), float(f[K.S_THETA])
+        x, y, theta = env.state.pose(0)
         centre = to_px(x, y)
         body = max(7, int(round(env.config.robot.radius * scale)))
         colour = ZONE_COLOURS.get(self.last_info.get("zone", "safe"), ROBOT)
@@ -319,7 +316,7 @@ class Renderer:
         info = self.last_info
         left = MAP_SIZE + 14
         top = 14
-        t = float(env.state.fstate[0, K.S_T])
+        t = env.state.time(0)
         surface.blit(self.font.render(f"t = {t:6.2f} s", True, TEXT), (left, top))
         top += 30
         zone = info.get("zone", "safe")

@@ -1,0 +1,122 @@
+"""What the single env and the vector env are built from, assembled in one place.
+
+:func:`assemble` turns the constructor's keywords (scenario, filter, config, reward) into an
+:class:`Assembly`: the resolved configuration, the scenario, a private copy of the filter
+configured for this env, the observation spec and the spaces, after checking the paper's
+guarantees. :class:`~shared_env.env.SharedControlEnv` and
+:class:`~shared_env.vector.SharedControlVectorEnv` both call it, so they cannot differ in how
+they read their arguments.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from shared_env.config import EnvConfig
+from shared_env.filters import SafetyFilter, make_filter
+from shared_env.filters.compiled import CompiledFilter
+from shared_env.model.theory import check_guarantees, enforce_guarantees
+from shared_env.scenarios import Scenario, make_scenario
+from shared_env.sim.layout import ObservationSpec
+
+RewardFn = Callable[[dict[str, Any]], float]
+
+
+def resolve_config(config: EnvConfig | Mapping[str, Any] | None) -> EnvConfig:
+    """An EnvConfig from None (defaults), a mapping of overrides, or an EnvConfig."""
+    if config is None:
+        return EnvConfig()
+    if isinstance(config, EnvConfig):
+        return config
+    if isinstance(config, Mapping):
+        return EnvConfig.from_mapping(config)
+    raise ValueError(f"config={config!r} is invalid: give a mapping of overrides or an EnvConfig")
+
+
+def resolve_reward(
+    config: EnvConfig, reward: str | RewardFn | None
+) -> tuple[EnvConfig, RewardFn | None]:
+    """Apply ``reward=`` ("operator", "adversary", a callable, or None for the config's kind)."""
+    if reward is None:
+        return config, None
+    if isinstance(reward, str):
+        return config.replace({"reward.kind": reward}), None
+    if callable(reward):
+        return config, reward
+    raise ValueError(f"reward={reward!r} is invalid: 'operator', 'adversary' or a callable")
+
+
+def observation_bounds(k_obstacles: int) -> tuple[np.ndarray, np.ndarray]:
+    """Low and high of the observation Box (see the index table of SharedControlEnv)."""
+    return ObservationSpec(k_obstacles).bounds()
+
+
+def check_filter_guarantees(
+    config: EnvConfig, safety_filter: SafetyFilter, scenario: Scenario, context: str
+) -> None:
+    """Warn or raise (``config.guarantees``) when the paper's guarantees do not hold."""
+    if not getattr(safety_filter, "paper_guarantees", False):
+        return
+    inflate = config.robot.radius
+    radii = [(ob.r_o + inflate, ob.r_d + inflate) for ob in scenario.obstacles]
+    if scenario.random_obstacles:
+        low, _ = scenario.radius_range
+        radii.append((low + inflate, low + scenario.danger_margin + inflate))
+    enforce_guarantees(check_guarantees(config, radii), config.guarantees, context)
+
+
+@dataclass
+class Assembly:
+    """The parts of an environment, resolved from its constructor's keywords."""
+
+    config: EnvConfig
+    reward_fn: RewardFn | None
+    scenario: Scenario
+    safety_filter: SafetyFilter
+    obs_spec: ObservationSpec
+    action_space: spaces.Box
+    observation_space: spaces.Box
+
+
+def assemble(
+    scenario: str | Scenario,
+    safety_filter: str | SafetyFilter,
+    config: EnvConfig | Mapping[str, Any] | None,
+    reward: str | RewardFn | None,
+    context: str,
+    max_episode_steps: int | None = None,
+) -> Assembly:
+    """Resolve an environment's keywords (see :class:`~shared_env.env.SharedControlEnv`).
+
+    A compiled filter object passed in is copied and the copy configured with this env's
+    configuration: the caller's object is never changed. ``max_episode_steps`` overrides
+    ``config.max_steps``. ``context`` names the env in guarantee warnings.
+    """
+    resolved = resolve_config(config)
+    if max_episode_steps is not None:
+        resolved = resolved.replace({"max_steps": int(max_episode_steps)})
+    resolved, reward_fn = resolve_reward(resolved, reward)
+    chosen = make_scenario(scenario)
+    built = make_filter(safety_filter, resolved)
+    if isinstance(built, CompiledFilter):
+        if not isinstance(safety_filter, str):
+            built = copy.copy(built)
+        built.config = resolved
+    check_filter_guarantees(resolved, built, chosen, context)
+    spec = ObservationSpec(resolved.obstacles_observed)
+    low, high = spec.bounds()
+    return Assembly(
+        config=resolved,
+        reward_fn=reward_fn,
+        scenario=chosen,
+        safety_filter=built,
+        obs_spec=spec,
+        action_space=spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32),
+        observation_space=spaces.Box(low, high, dtype=np.float32),
+    )
