@@ -167,7 +167,7 @@ class ControllerConfig:
 #: Named robot profiles: ``config={"robot": "irobot-create"}`` (or ``{"robot": {"profile": ...}}``
 #: with further overrides) starts from one of these instead of the ideal point robot.
 #: iRobot Create: wheel speeds up to 0.5 m/s on a 0.26 m track, so keeping v = 0.3 m/s leaves
-#: |omega| <= 2 (0.5 - 0.3) / 0.26 = 1.54 rad/s; body radius 0.17 m (PAPER_NOTES, Sec. 4.1).
+#: |omega| <= 2 (0.5 - 0.3) / 0.26 = 1.54 rad/s; body radius 0.17 m (docs/deviations.md).
 ROBOT_PROFILES: dict[str, dict[str, float]] = {
     "ideal": {},
     "irobot-create": {"v": 0.3, "v_max": 0.5, "omega_max": 1.54, "radius": 0.17},
