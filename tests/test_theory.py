@@ -1,4 +1,4 @@
-"""Gain conditions and bounds (Eq. 23, 27, 28), corrected as in the notes, against simulation."""
+"""Gain conditions and bounds (Eq. 23, 27, 28), corrected as in docs/guarantees.md, against simulation."""
 
 from __future__ import annotations
 
@@ -43,7 +43,7 @@ def test_corrected_bound_equals_the_worst_case_convergence_time(theta0, k_a1, al
 
 
 def test_printed_eq_27_is_not_an_upper_bound_for_small_errors():
-    """The notes' counterexample: alpha = 0.5, |tt_0| = 0.5: printed 0.30/k vs true 1.41/k."""
+    """The counterexample of docs/guarantees.md: alpha = 0.5, |tt_0| = 0.5: printed 0.30/k vs true 1.41/k."""
     k_a1, eps = 1.0, 0.1
     k = k_a1 * math.tanh(eps)
     printed = printed_convergence_bound(0.5, k_a1, 0.5, eps) * k
@@ -53,7 +53,7 @@ def test_printed_eq_27_is_not_an_upper_bound_for_small_errors():
     assert time_to_zero(0.5, k, 0.5, h=1e-3) > printed_convergence_bound(0.5, k_a1, 0.5, eps)
 
 
-def test_corrected_eq_28_numbers_from_the_notes():
+def test_corrected_eq_28_numbers():
     """About 7.5 / (r_d - r_o) at v = 0.3, alpha = 0.5, eps = 0.1."""
     assert minimum_k_a1(0.3, 0.37, 0.87, 0.5, 0.1) * 0.5 == pytest.approx(7.5, rel=0.01)
     # Meeting it means converging before crossing M_d at v_max.
