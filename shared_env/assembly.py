@@ -65,10 +65,15 @@ def check_filter_guarantees(
         return
     inflate = config.robot.radius
     radii = [(ob.r_o + inflate, ob.r_d + inflate) for ob in scenario.obstacles]
+    margins = [ob.r_h - ob.r_o for ob in scenario.obstacles]
     if scenario.random_obstacles:
         low, _ = scenario.radius_range
         radii.append((low + inflate, low + scenario.danger_margin + inflate))
-    enforce_guarantees(check_guarantees(config, radii), config.guarantees, context)
+        margins.append(scenario.danger_margin + scenario.hysteresis_margin)
+    if not getattr(safety_filter, "step_guard", True):
+        config = config.replace({"controller.step_guard": False})
+    report = check_guarantees(config, radii, margins)
+    enforce_guarantees(report, config.guarantees, context)
 
 
 @dataclass

@@ -117,11 +117,14 @@ class ControllerConfig:
         goal_horizon: how far ahead (s) the polynomial is evaluated.
         goal_clearance: the goal lies at least this far (m) outside every hysteresis disc, so
             the robot does not reach the field's sink while the field is on (Sec. 3.3).
-        singular_perturbation: turn rate (rad/s) added near the singular line; 0 disables it.
-            0.5 rad/s takes a robot at v = 0.3 m/s out of the default 2 cm band within about
-            0.15 m of travel, well before the saddle; 0.05 rad/s was too weak to leave it in
-            time and let random input graze the saddle.
+        singular_offset: heading offset phi (rad) added to theta_d inside the band around the
+            singular line beyond the obstacle (the saddle's stable manifold), toward the side
+            latched on entering the band; 0 disables it (docs/deviations.md). An operator who
+            resists it is adversarial by Eq. (12)'s test, so Eq. (23) makes it win.
         singular_band: half-width (m) of the band around the singular line where it acts.
+        step_guard: keep the discrete-time step guard on (docs/guarantees.md): a rate whose
+            exact arc over dt would leave the robot without a clear turning circle is replaced
+            by the nearest admissible one.
     """
 
     k_a1: float = 1.5
@@ -134,8 +137,9 @@ class ControllerConfig:
     goal_degree: int = 1
     goal_horizon: float = 6.0
     goal_clearance: float = 0.5
-    singular_perturbation: float = 0.5
+    singular_offset: float = 0.5
     singular_band: float = 0.02
+    step_guard: bool = True
 
     def __post_init__(self) -> None:
         for name in ("k_a1", "k_a2", "alpha", "beta", "gamma", "eps", "goal_horizon"):
@@ -158,7 +162,13 @@ class ControllerConfig:
             self.goal_degree,
             "must be 1, 2 or 3",
         )
-        for name in ("singular_perturbation", "singular_band", "goal_clearance"):
+        _require(
+            isinstance(self.step_guard, bool),
+            "controller.step_guard",
+            self.step_guard,
+            "must be true or false",
+        )
+        for name in ("singular_offset", "singular_band", "goal_clearance"):
             value = getattr(self, name)
             _finite(f"controller.{name}", value)
             _require(value >= 0, f"controller.{name}", value, "must be >= 0")

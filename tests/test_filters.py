@@ -62,11 +62,13 @@ def test_every_filter_speaks_the_same_interface(name):
     trajectory = run_episode(env, make_operator("worst-case"), seed=4)
     assert set(env.state.info(0)) == reference_keys
     assert len(trajectory) > 20
-    # the env's per-step diagnostics obey Eq. (2): omega = k_s u_a + (1 - k_s) u_h (+ the
-    # singular-line perturbation of the harmonic filters)
+    # the env's per-step diagnostics obey Eq. (2): omega = k_s u_a + (1 - k_s) u_h, except on
+    # steps where the step guard replaced the command
     for r in trajectory.records:
         assert 0.0 <= r["k_s"] <= 1.0
-        expected = r["k_s"] * r["u_a"] + (1.0 - r["k_s"]) * r["u_h"] + r["perturbation"]
+        if r["step_guard"]:
+            continue
+        expected = r["k_s"] * r["u_a"] + (1.0 - r["k_s"]) * r["u_h"]
         assert r["omega_command"] == pytest.approx(expected, abs=1e-9)
     # the same filter called directly on the same poses decides the same
     direct = make_filter(name, env.config)

@@ -139,7 +139,7 @@ def test_counterexample_rate_limit_lets_the_adversary_defeat_the_filter():
     of the obstacle from r_d = 0.9 m (the escape radius is 0.94 m), so the worst-case adversary
     collides despite gains that meet Eq. (23) and the corrected Eq. (28).
     """
-    env = make_env(0.0, 0.0, False, config={"omega_max": 0.3})
+    env = make_env(0.0, 0.0, False, config={"omega_max": 0.3, "step_guard": False})
     report = check_guarantees(env.config, [(R_O, R_D)])
     assert not report.unbounded_rate and not report.danger_radius
     assert run(env, WorstCaseAdversary())["collision"]

@@ -34,13 +34,15 @@ def test_table_1_r_m_grows_with_beta_off_the_singular_line():
         assert r_m(start, beta=0.01) < r_m(start, beta=0.1) < r_m(start, beta=1.0)
 
 
-def test_on_the_singular_line_the_perturbation_is_what_avoids_the_saddle():
+def test_on_the_singular_line_the_offset_is_what_avoids_the_saddle():
     """From Z1 the field leads straight into the saddle on the boundary (Sec. 3.2): without the
-    small perturbation the robot collides; with it, it passes closest of the three starts."""
+    singular-line offset (and the step guard) the robot collides; with the offset it passes
+    closest of the three starts."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         env = SharedControlEnv(
-            scenario=make_scenario("paper-single", start="Z1"), config={"singular_perturbation": 0}
+            scenario=make_scenario("paper-single", start="Z1"),
+            config={"singular_offset": 0, "step_guard": False},
         )
     assert episode_summary(run_episode(env, Idle(), seed=0), env.config.dt)["collision"]
     with_perturbation = r_m("Z1")

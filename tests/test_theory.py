@@ -1,4 +1,4 @@
-"""Gain conditions and bounds (Eq. 23, 27, 28), corrected as in docs/guarantees.md, against simulation."""
+"""Gain conditions and bounds (Eq. 23, 27, 28), corrected in docs/guarantees.md, vs simulation."""
 
 from __future__ import annotations
 
@@ -43,7 +43,7 @@ def test_corrected_bound_equals_the_worst_case_convergence_time(theta0, k_a1, al
 
 
 def test_printed_eq_27_is_not_an_upper_bound_for_small_errors():
-    """The counterexample of docs/guarantees.md: alpha = 0.5, |tt_0| = 0.5: printed 0.30/k vs true 1.41/k."""
+    """docs/guarantees.md: alpha = 0.5, |tt_0| = 0.5: printed 0.30/k vs true 1.41/k."""
     k_a1, eps = 1.0, 0.1
     k = k_a1 * math.tanh(eps)
     printed = printed_convergence_bound(0.5, k_a1, 0.5, eps) * k

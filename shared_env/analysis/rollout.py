@@ -8,29 +8,9 @@ from typing import Any
 import numpy as np
 
 from shared_env.env import SharedControlEnv
+from shared_env.sim.layout import RECORDED_KEYS
 
-#: Scalar info keys recorded at every step.
-RECORDED_KEYS = (
-    "t",
-    "u_h",
-    "u_a",
-    "omega_command",
-    "omega",
-    "k_s",
-    "zone",
-    "active_obstacle",
-    "theta_d",
-    "theta_tilde",
-    "adversarial",
-    "clearance",
-    "step_clearance",
-    "step_center_distance",
-    "target_distance",
-    "perturbation",
-    "goal_switched",
-    "feasible",
-    "fallback",
-)
+__all__ = ["RECORDED_KEYS", "Trajectory", "run_episode"]
 
 
 @dataclass

@@ -14,7 +14,10 @@ from shared_env.filters.none import NoFilter
 
 #: Built-in filters by name; each factory takes the env configuration.
 #:
-#: * ``harmonic``: the paper's shared controller (Eq. 2, 12-16, Sec. 3.4).
+#: * ``harmonic``: the paper's shared controller (Eq. 2, 12-16, Sec. 3.4) with the singular-line
+#:   offset and the discrete-time step guard (docs/guarantees.md).
+#: * ``harmonic-no-guard``: the same without the step guard (the continuous-time design).
+#: The ablations below run without the step guard too.
 #: * ``harmonic-no-hysteresis``: no hysteresis set (r_h = r_d): the field switches off on leaving
 #:   M_d.
 #: * ``harmonic-no-robust``: the robust term of Eq. (12) removed (k_a2 = 0).
@@ -27,20 +30,27 @@ from shared_env.filters.none import NoFilter
 #: * ``none``: the operator alone (omega = u_h).
 FILTERS: dict[str, Callable[[EnvConfig], Any]] = {
     "harmonic": lambda config: HarmonicFilter(config),
+    "harmonic-no-guard": lambda config: HarmonicFilter(
+        config, step_guard=False, name="harmonic-no-guard"
+    ),
     "harmonic-no-hysteresis": lambda config: HarmonicFilter(
-        config, hysteresis=False, name="harmonic-no-hysteresis"
+        config, hysteresis=False, step_guard=False, name="harmonic-no-hysteresis"
     ),
     "harmonic-no-robust": lambda config: HarmonicFilter(
-        config, robust=False, name="harmonic-no-robust"
+        config, robust=False, step_guard=False, name="harmonic-no-robust"
     ),
     "harmonic-fixed-allocation": lambda config: HarmonicFilter(
-        config, allocation="fixed", allocation_constant=0.5, name="harmonic-fixed-allocation"
+        config,
+        allocation="fixed",
+        allocation_constant=0.5,
+        step_guard=False,
+        name="harmonic-fixed-allocation",
     ),
     "harmonic-superposed": lambda config: HarmonicFilter(
-        config, superpose=True, name="harmonic-superposed"
+        config, superpose=True, step_guard=False, name="harmonic-superposed"
     ),
     "traded": lambda config: HarmonicFilter(
-        config, allocation="traded", robust=False, name="traded"
+        config, allocation="traded", robust=False, step_guard=False, name="traded"
     ),
     "cbf": lambda config: CBFFilter(config),
     "none": lambda config: NoFilter(config),

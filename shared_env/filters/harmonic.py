@@ -21,8 +21,10 @@ from shared_env.model.field import (
     obstacle_charge,
     sink_terms,
     source_terms,
+    wrap_angle,
 )
 from shared_env.model.goal import goal_point
+from shared_env.model.guard import guard_rate, holding_rate
 from shared_env.sim.jit import jit
 from shared_env.sim.layout import I, O, P, S, filter_param
 
@@ -35,6 +37,7 @@ ALLOCATION = filter_param(1)
 ALLOCATION_CONST = filter_param(2)
 SUPERPOSE = filter_param(3)
 ROBUST = filter_param(4)
+GUARD = filter_param(5)
 
 #: Allocation modes: the paper's k_s, a constant wherever the field is on, or traded 0/1.
 ALLOCATION_PAPER = 0
@@ -82,12 +85,12 @@ def field_heading(px, py, cos_t, sin_t, v, gx, gy, obstacles, n_obstacles, activ
 
 
 @jit
-def singular_perturbation(px, py, gx, gy, cx, cy, band, magnitude) -> float:
-    """A small turn off the singular line through g and c on the saddle's side (Sec. 3.2).
+def singular_line_offset(px, py, gx, gy, cx, cy):
+    """(beyond, e): whether p lies beyond the centre c as seen from the goal g, and its signed
+    offset e from the singular line through g and c (positive to the left of g -> c).
 
-    Within ``band`` metres of the line, beyond the obstacle centre as seen from the goal, the
-    rate ``-magnitude * sgn(e)`` (e the signed offset, sgn(0) taken as +1) turns the robot away
-    from the line so that theta_d stays trackable with finite effort.
+    Beyond c, the line is the stable manifold of the field's saddle (which lies on the obstacle
+    boundary): a robot that tracks theta_d on it drives into the saddle (Sec. 3.2).
     """
     ux = cx - gx
     uy = cy - gy
@@ -96,12 +99,25 @@ def singular_perturbation(px, py, gx, gy, cx, cy, band, magnitude) -> float:
     uy /= norm
     rx = px - cx
     ry = py - cy
-    if rx * ux + ry * uy <= 0.0:
-        return 0.0
-    offset = rx * -uy + ry * ux
-    if abs(offset) >= band:
-        return 0.0
-    return -magnitude if offset >= 0.0 else magnitude
+    return rx * ux + ry * uy > 0.0, rx * -uy + ry * ux
+
+
+@jit
+def escape_side(i: int, beyond: bool, offset: float, band: float, istate) -> int:
+    """The side (+1 counter-clockwise, -1 clockwise, 0 none) to offset theta_d to.
+
+    Inside the band (|e| < band, beyond c) the side is chosen once, on entering the band: the
+    turn that moves the robot away from the line on the side it is on (e >= 0: clockwise), and
+    it is kept until the robot leaves the band, so that crossing the line cannot flip it.
+    """
+    if not (beyond and abs(offset) < band):
+        istate[i, I.ESCAPE_SIDE] = 0
+        return 0
+    side = istate[i, I.ESCAPE_SIDE]
+    if side == 0:
+        side = -1 if offset >= 0.0 else 1
+        istate[i, I.ESCAPE_SIDE] = side
+    return side
 
 
 @jit
@@ -110,7 +126,14 @@ def step(i: int, u_h: float, a, distances) -> float:
 
     Zones and switching (Eq. 9-16, Sec. 3.4), a goal point on switching (Sec. 3.3), the field's
     heading (Eq. 3-8), omega = k_s u_a + (1 - k_s) u_h (Eq. 2, 12) and the singular-line turn
-    (Sec. 3.2). Writes the filter's diagnostics into ``a.outputs[i]``.
+    (Sec. 3.2), then the step guard. Writes the filter's diagnostics into ``a.outputs[i]``.
+
+    The singular-line treatment (a deliberate change from the paper, docs/deviations.md): near
+    the line beyond the obstacle centre (the saddle's stable manifold), the reference is
+    theta_d + s phi with the latched side s (:func:`escape_side`) and phi =
+    ``controller.singular_offset``, so the saddle is never the reference's destination. An
+    operator who holds the robot on the line against it has sgn(u_h) == sgn(theta_tilde), so
+    the robust term of Eq. (12) opposes it with 2 k_a2 > U_h (Eq. 23).
     """
     out = a.outputs[i]
     params = a.params
@@ -135,6 +158,7 @@ def step(i: int, u_h: float, a, distances) -> float:
     k_s = allocation_weight(k_s, zone, params)
     istate[i, I.ACTIVE] = active
     if switched:
+        istate[i, I.ESCAPE_SIDE] = 0
         gx, gy = goal_point(
             px,
             py,
@@ -160,7 +184,7 @@ def step(i: int, u_h: float, a, distances) -> float:
     out[O.ZONE] = zone
     out[O.ACTIVE] = active
     if active < 0:
-        return u_h
+        return guarded(i, u_h, a, distances)
     gx = fstate[i, S.GOAL_X]
     gy = fstate[i, S.GOAL_Y]
     theta_d, theta_d_dot = field_heading(
@@ -176,6 +200,15 @@ def step(i: int, u_h: float, a, distances) -> float:
         active,
         params[SUPERPOSE] > 0.0,
     )
+    if k_s > 0.0 and params[P.SINGULAR_OFFSET] > 0.0:
+        beyond, offset = singular_line_offset(
+            px, py, gx, gy, obstacles[active, OB_X], obstacles[active, OB_Y]
+        )
+        side = escape_side(i, beyond, offset, params[P.BAND], istate)
+        if side != 0:
+            shift = side * params[P.SINGULAR_OFFSET]
+            theta_d = wrap_angle(theta_d + shift)
+            out[O.SINGULAR_OFFSET] = shift
     k_a2 = params[P.K_A2] if params[ROBUST] > 0.0 else 0.0
     omega, u_a, theta_tilde = shared_command(
         theta, theta_d, theta_d_dot, u_h, k_s, params[P.K_A1], k_a2, params[P.ALPHA]
@@ -184,19 +217,42 @@ def step(i: int, u_h: float, a, distances) -> float:
     out[O.THETA_TILDE] = theta_tilde
     out[O.ADVERSARIAL] = 1.0 if is_adversarial(u_h, theta_tilde) else 0.0
     out[O.U_A] = u_a
-    if k_s > 0.0 and params[P.PERTURBATION] > 0.0:
-        bump = singular_perturbation(
-            px,
-            py,
-            gx,
-            gy,
-            obstacles[active, OB_X],
-            obstacles[active, OB_Y],
-            params[P.BAND],
-            params[P.PERTURBATION],
-        )
-        out[O.PERTURBATION] = bump
-        omega += bump
+    return guarded(i, omega, a, distances)
+
+
+@jit
+def guarded(i: int, omega: float, a, distances) -> float:
+    """omega, or the step guard's replacement when its arc is not admissible
+    (:mod:`shared_env.model.guard`); the guard works on the measured pose."""
+    params = a.params
+    if params[P.STEP_GUARD] <= 0.0 or params[GUARD] <= 0.0:
+        return omega
+    n = a.istate[i, I.N_OBSTACLES]
+    v = a.fstate[i, S.V]
+    dt = params[P.DT]
+    # Nothing within one step's travel plus a turning-circle diameter: always admissible.
+    reach = v * dt + 2.0 * v / holding_rate(params[P.OMEGA_MAX], dt)
+    near = False
+    for j in range(n):
+        if distances[j] - a.obstacles[i, j, OB_RO] <= reach:
+            near = True
+            break
+    if not near:
+        return omega
+    rate, replaced = guard_rate(
+        a.fstate[i, S.MEAS_X],
+        a.fstate[i, S.MEAS_Y],
+        a.fstate[i, S.MEAS_THETA],
+        v,
+        omega,
+        dt,
+        params[P.OMEGA_MAX],
+        a.obstacles[i],
+        n,
+    )
+    if replaced:
+        a.outputs[i, O.GUARD] = 1.0
+        return rate
     return omega
 
 
@@ -213,6 +269,9 @@ class HarmonicFilter(CompiledFilter):
         allocation_constant: the constant of the "fixed" allocation, in (0, 1].
         superpose: use all obstacles' charges at once instead of the active obstacle's only.
         robust: keep the robust term of Eq. (12) (False: k_a2 = 0).
+        step_guard: run the discrete-time step guard (:mod:`shared_env.model.guard`) when the
+            configuration's ``controller.step_guard`` is on too. The paper's ablations run
+            without it, so that they show what the paper's own terms contribute.
         name: the name reported in results.
     """
 
@@ -229,6 +288,7 @@ class HarmonicFilter(CompiledFilter):
         allocation_constant: float = 0.5,
         superpose: bool = False,
         robust: bool = True,
+        step_guard: bool = True,
         name: str = "harmonic",
     ) -> None:
         super().__init__(config)
@@ -245,6 +305,7 @@ class HarmonicFilter(CompiledFilter):
         self.allocation_constant = float(allocation_constant)
         self.superpose = bool(superpose)
         self.robust = bool(robust)
+        self.step_guard = bool(step_guard)
         self.name = name
         self.paper_guarantees = (
             self.hysteresis and allocation == "paper" and not superpose and robust
@@ -256,6 +317,7 @@ class HarmonicFilter(CompiledFilter):
         params[ALLOCATION_CONST] = self.allocation_constant
         params[SUPERPOSE] = 1.0 if self.superpose else 0.0
         params[ROBUST] = 1.0 if self.robust else 0.0
+        params[GUARD] = 1.0 if self.step_guard else 0.0
 
     def describe(self) -> dict[str, Any]:
         return {
@@ -265,4 +327,5 @@ class HarmonicFilter(CompiledFilter):
             "allocation_constant": self.allocation_constant,
             "superpose": self.superpose,
             "robust": self.robust,
+            "step_guard": self.step_guard,
         }

@@ -20,6 +20,19 @@ heading straight at the centre can only turn clear if r_d >= sqrt(r_o^2 + 2 r_o 
 (the circle of radius v_max/omega_max tangent to its heading must miss the obstacle):
 :func:`escape_radius`. That radius is necessary for any filter; the paper's guarantee is void
 with a finite omega_max whenever the filter's demand exceeds it, which the report says.
+
+Two conditions close gaps of the continuous-time argument (docs/guarantees.md):
+
+* Singular line: beyond the obstacle the line through the goal point and the centre is the stable
+  manifold of the field's saddle, which lies on the boundary; a robot held on it reaches the
+  boundary. The harmonic filter offsets theta_d there by ``singular_offset`` toward a latched
+  side, which an operator can only resist adversarially, so Eq. (23) covers it. It needs
+  ``singular_offset > 0`` and ``singular_band > 0``.
+* Discrete time: with the step guard on (:mod:`shared_env.model.guard`), no step's exact arc
+  enters an obstacle, for every dt and every operator, provided the guard sees the true pose and
+  applies the rate it chooses: no position/heading/speed noise, no actuator lag, and a start
+  whose turning circles of radius v_max / Omega are clear (2 v_max / Omega <= r_h - r_o, with
+  Omega = min(omega_max, 2 pi / dt)).
 """
 
 from __future__ import annotations
@@ -114,6 +127,9 @@ class GuaranteeReport:
     unbounded_rate: bool
     danger_radius: bool
     required_r_d_margin: float
+    singular_line: bool = True
+    discrete_time: bool = True
+    discrete_time_problems: tuple[str, ...] = ()
 
     @property
     def holds(self) -> bool:
@@ -123,6 +139,8 @@ class GuaranteeReport:
             and self.convergence_gain
             and self.unbounded_rate
             and self.danger_radius
+            and self.singular_line
+            and self.discrete_time
         )
 
     def problems(self) -> list[str]:
@@ -145,11 +163,23 @@ class GuaranteeReport:
                 f"r_d - r_o is below {self.required_r_d_margin:.4g} m, the least margin from "
                 "which a head-on entry can turn clear at omega_max"
             )
+        if not self.singular_line:
+            out.append(
+                "the singular-line offset is off (singular_offset or singular_band is 0): an "
+                "operator can hold the robot on the saddle's stable manifold"
+            )
+        if not self.discrete_time:
+            out.append(
+                "the discrete-time step guarantee is void: "
+                + "; ".join(self.discrete_time_problems)
+            )
         return out
 
 
 def check_guarantees(
-    config: EnvConfig, obstacle_radii: Iterable[tuple[float, float]] = ()
+    config: EnvConfig,
+    obstacle_radii: Iterable[tuple[float, float]] = (),
+    hysteresis_margins: Iterable[float] = (),
 ) -> GuaranteeReport:
     """Report Eq. (23), corrected Eq. (28) and the rate-limit conditions for a configuration.
 
@@ -157,6 +187,7 @@ def check_guarantees(
         config: the environment configuration.
         obstacle_radii: (r_o, r_d) of each obstacle, robot radius included; the worst obstacle
             (smallest r_d - r_o) decides. Without obstacles only the gain conditions are checked.
+        hysteresis_margins: r_h - r_o of each obstacle, for the discrete-time condition.
     """
     ctrl = config.controller
     v_max = config.robot.speed_bound
@@ -172,6 +203,7 @@ def check_guarantees(
         required = printed = 0.0
         worst_escape = 0.0
         danger_ok = True
+    discrete = discrete_time_problems(config, hysteresis_margins)
     return GuaranteeReport(
         robust_gain=robust_gain_holds(ctrl.k_a2, config.U_h),
         required_k_a2=0.5 * config.U_h,
@@ -185,7 +217,39 @@ def check_guarantees(
         unbounded_rate=math.isinf(omega_max),
         danger_radius=danger_ok,
         required_r_d_margin=worst_escape,
+        singular_line=ctrl.singular_offset > 0.0 and ctrl.singular_band > 0.0,
+        discrete_time=not discrete,
+        discrete_time_problems=tuple(discrete),
     )
+
+
+def discrete_time_problems(
+    config: EnvConfig, hysteresis_margins: Iterable[float] = ()
+) -> list[str]:
+    """What voids the step guard's discrete-time guarantee (:mod:`shared_env.model.guard`).
+
+    ``hysteresis_margins``: r_h - r_o of each obstacle (a start lies at least this far from its
+    boundary); the least decides whether every start is recoverable.
+    """
+    robot = config.robot
+    problems = []
+    if not config.controller.step_guard:
+        problems.append("the step guard is off (controller.step_guard)")
+    for name in ("position_noise", "heading_noise", "speed_noise"):
+        if getattr(robot, name) > 0.0:
+            problems.append(f"robot.{name} > 0: the guard does not see the true motion")
+    if robot.actuator_tau > 0.0:
+        problems.append("robot.actuator_tau > 0: the rate the guard picks is not the one applied")
+    margins = list(hysteresis_margins)
+    if margins:
+        omega = min(robot.omega_max, 2.0 * math.pi / config.dt)
+        diameter = 2.0 * robot.speed_bound / omega
+        if diameter > min(margins):
+            problems.append(
+                f"a start may not be recoverable: the turning circle's diameter "
+                f"2 v_max / Omega = {diameter:.4g} m exceeds r_h - r_o = {min(margins):.4g} m"
+            )
+    return problems
 
 
 def enforce_guarantees(report: GuaranteeReport, policy: str, context: str) -> None:

@@ -10,11 +10,99 @@ The kernel never allocates: every array it touches is preallocated by the caller
 be compiled without numba's reference counting (``_nrt=False``), which otherwise puts atomic
 increments on every array passed between the kernel's small functions and made a step several
 times slower. Numba versions that do not know the option compile with reference counting.
+
+Caching. Numba's own cache checks only the source file of the function it compiled, but the
+kernel's entry points inline functions from many modules (a filter's step, the field, the
+plant): after an edit of one of those, numba would load stale machine code. The kernel's
+functions are therefore cached under a stamp of every source file of ``shared_env.model``,
+``shared_env.sim`` and ``shared_env.filters`` together (:class:`KernelCacheLocator`), so any
+change there recompiles. The cache lives next to the sources when that folder is writable,
+else in ``$SHARED_ENV_CACHE_DIR`` or ``~/.cache/shared_env``.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
+from pathlib import Path
+
 import numba
+
+#: The folders whose sources make up the compiled kernel.
+_PACKAGE = Path(__file__).resolve().parents[1]
+_KERNEL_FOLDERS = ("model", "sim", "filters")
+
+
+def kernel_source_stamp() -> str:
+    """A digest of every source file the compiled kernel is built from, and numba's version."""
+    digest = hashlib.sha256(numba.__version__.encode())
+    for folder in _KERNEL_FOLDERS:
+        for path in sorted((_PACKAGE / folder).glob("*.py")):
+            digest.update(path.name.encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _install_cache_locator() -> None:
+    try:
+        from numba.core import caching
+    except ImportError:  # pragma: no cover - numba without its caching module
+        return
+    base = getattr(caching, "_CacheLocator", None)
+    mixin = getattr(caching, "_SourceFileBackedLocatorMixin", None)
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+    if base is None or mixin is None or impl is None:  # pragma: no cover - other numba
+        return
+    stamp = kernel_source_stamp()
+
+    class KernelCacheLocator(mixin, base):
+        """Cache the kernel's functions under :func:`kernel_source_stamp`."""
+
+        def __init__(self, py_func, py_file):
+            self._py_file = py_file
+            self._lineno = py_func.__code__.co_firstlineno
+            in_tree = os.path.join(os.path.dirname(py_file), "__pycache__")
+            user = os.environ.get("SHARED_ENV_CACHE_DIR") or os.path.join(
+                os.path.expanduser("~"), ".cache", "shared_env"
+            )
+            subpath = self.get_suitable_cache_subpath(py_file)
+            self._in_tree = in_tree
+            self._user = os.path.join(user, subpath)
+            self._cache_path = in_tree
+
+        def ensure_cache_path(self):
+            try:
+                os.makedirs(self._in_tree, exist_ok=True)
+                probe = os.path.join(self._in_tree, ".shared_env_write_probe")
+                with open(probe, "w"):
+                    pass
+                os.unlink(probe)
+                self._cache_path = self._in_tree
+            except OSError:
+                self._cache_path = self._user
+                os.makedirs(self._cache_path, exist_ok=True)
+
+        def get_cache_path(self):
+            return self._cache_path
+
+        def get_source_stamp(self):
+            return stamp
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            try:
+                inside = Path(py_file).resolve().is_relative_to(_PACKAGE)
+            except (OSError, ValueError):
+                return None
+            if not inside or not os.path.exists(py_file):
+                return None
+            return super().from_function(py_func, py_file)
+
+    if not any(c.__name__ == "KernelCacheLocator" for c in impl._locator_classes):
+        impl._locator_classes = [KernelCacheLocator, *impl._locator_classes]
+
+
+_install_cache_locator()
 
 
 def _njit(**options):

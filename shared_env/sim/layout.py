@@ -68,8 +68,9 @@ PARAMETERS: tuple[Param, ...] = (
     Param("EPS", "controller.eps", "Eq. (15), (16)"),
     Param("DEGREE", "controller.goal_degree", "goal-point polynomial degree (Sec. 3.3)"),
     Param("HORIZON", "controller.goal_horizon", "goal-point look-ahead (s, Sec. 3.3)"),
-    Param("PERTURBATION", "controller.singular_perturbation", "singular-line turn (rad/s)"),
+    Param("SINGULAR_OFFSET", "controller.singular_offset", "singular-line heading offset (rad)"),
     Param("BAND", "controller.singular_band", "half-width of the singular-line band (m)"),
+    Param("STEP_GUARD", "controller.step_guard", "1: the discrete-time step guard is on"),
     Param("GOAL_CLEARANCE", "controller.goal_clearance", "goal point outside every M_h (m)"),
     Param("TARGET_RADIUS", "target_radius", "the operator's target counts as reached (m)"),
     Param("MAX_STEPS", "max_steps", "truncation"),
@@ -142,6 +143,7 @@ INT_STATE: tuple[Slot, ...] = (
     Slot("HIST_HEAD", "next write position of the memory ring"),
     Slot("N_OBSTACLES", "obstacles of the episode"),
     Slot("GOAL_EVENTS", "goal points generated in the episode"),
+    Slot("ESCAPE_SIDE", "side (+1 left, -1 right, 0 none) latched in the singular-line band"),
 )
 
 #: Episode specification of each env (written by :meth:`shared_env.scenarios.Scenario.write_spec`).
@@ -295,10 +297,18 @@ OUTPUTS: tuple[Output, ...] = (
     ),
     Output("TARGET_DISTANCE", "target_distance", "float", "to the target (m)", recorded=True),
     Output(
-        "PERTURBATION",
-        "perturbation",
+        "SINGULAR_OFFSET",
+        "singular_offset",
         "float",
-        "singular-line turn added to omega (rad/s)",
+        "heading offset added to theta_d in the singular-line band (rad)",
+        filter=True,
+        recorded=True,
+    ),
+    Output(
+        "GUARD",
+        "step_guard",
+        "flag",
+        "the step guard replaced the command (its arc was not admissible)",
         filter=True,
         recorded=True,
     ),

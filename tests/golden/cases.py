@@ -62,7 +62,7 @@ SCALAR_KEYS = (
     "step_center_distance",
     "target_distance",
     "v",
-    "perturbation",
+    "singular_offset",
     "active_obstacle",
 )
 FLAG_KEYS = (
@@ -73,6 +73,7 @@ FLAG_KEYS = (
     "goal_switched",
     "feasible",
     "fallback",
+    "step_guard",
 )
 ZONES = ("safe", "hysteresis", "danger")
 
