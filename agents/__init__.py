@@ -2,14 +2,16 @@
 
 Every operator acts on one observation (d,) or a batch (N, d) and returns (1,) or (N, 1)
 deflections in [-1, 1] (:class:`~agents.base.BaseOperator`). Build one by name with
-:func:`make_operator`; the names are the keys of :data:`OPERATORS`. Operators that need U_h or
-dt take them as keywords ``u_h_max`` and ``dt`` with the env's defaults (2 rad/s, 0.05 s).
+:func:`make_operator`; the names are the keys of :data:`OPERATORS`. An operator is built for the
+env it will run in: ``make_operator(name, config=env.config)`` gives it the env's control period
+dt and U_h (:data:`ENV_SETTINGS`), and every script and the benchmark build operators this way.
 """
 
 from __future__ import annotations
 
 import inspect
-from collections.abc import Callable
+import json
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +29,7 @@ from agents.corruptions import (
 from agents.human import FajenWarren, Waypoints
 from agents.keyboard import KeyboardRamp, KeySchedule
 from agents.scripted import Crossover, GoalSeeking, Idle, WorstCaseAdversary
+from shared_env.config import EnvConfig
 
 #: Folder of the PPO surrogates shipped with the package (``<name>.zip`` + ``<name>.json``).
 MODELS_DIR = Path(__file__).resolve().parent / "models"
@@ -54,27 +57,38 @@ def _ppo(stem: str) -> Callable[..., BaseOperator]:
 
 
 def _wrapping(cls: type[Wrapper]) -> Callable[..., BaseOperator]:
-    takes_dt = "dt" in inspect.signature(cls.__init__).parameters
-
     def factory(
         inner: str | BaseOperator = "goal-seeking",
         inner_kwargs: dict[str, Any] | None = None,
-        u_h_max: float | None = None,
-        dt: float | None = None,
+        config: EnvConfig | None = None,
         **kwargs: Any,
     ) -> BaseOperator:
         if isinstance(inner, str):
-            env = {k: v for k, v in (("u_h_max", u_h_max), ("dt", dt)) if v is not None}
-            inner = make_operator(inner, **env, **(inner_kwargs or {}))
-        if takes_dt and dt is not None:
-            kwargs["dt"] = dt
-        return cls(inner, **kwargs)
+            inner = make_operator(inner, config=config, **(inner_kwargs or {}))
+        elif inner_kwargs:
+            raise ValueError(f"inner_kwargs={inner_kwargs!r} is invalid: inner is not a name")
+        return _call(cls, config, inner, **kwargs)
 
     factory.__doc__ = (
         f"{cls.__name__} around ``inner`` (an operator or a name, default 'goal-seeking'; "
-        "``inner_kwargs`` build a named one; ``u_h_max`` and ``dt`` reach both)."
+        "``inner_kwargs`` build a named one; the env's configuration reaches both)."
     )
     return factory
+
+
+def _persistent_turn(
+    approach: str | BaseOperator = "goal-seeking",
+    approach_kwargs: dict[str, Any] | None = None,
+    config: EnvConfig | None = None,
+    **kwargs: Any,
+) -> BaseOperator:
+    """PersistentTurn whose ``approach`` (an operator or a name, default 'goal-seeking') is
+    built with the env's configuration."""
+    if isinstance(approach, str):
+        approach = make_operator(approach, config=config, **(approach_kwargs or {}))
+    elif approach_kwargs:
+        raise ValueError(f"approach_kwargs={approach_kwargs!r} is invalid: approach is not a name")
+    return _call(PersistentTurn, config, approach=approach, **kwargs)
 
 
 #: Operators by the name the scripts accept; each factory takes keyword arguments.
@@ -96,7 +110,7 @@ OPERATORS: dict[str, Callable[..., Any]] = {
     "tremor": _wrapping(Tremor),
     # Adversaries
     "worst-case": WorstCaseAdversary,
-    "persistent-turn": PersistentTurn,
+    "persistent-turn": _persistent_turn,
     "toward-obstacle": TowardObstacle,
     "bang-bang": BangBang,
     "mirror": _wrapping(Mirror),
@@ -105,27 +119,151 @@ OPERATORS: dict[str, Callable[..., Any]] = {
     **{name: _ppo(stem) for name, stem in PPO_MODELS.items()},
 }
 
+#: What an operator may take from the env's configuration: keyword -> how it is read. A factory
+#: or class that names one of these keywords gets the value of the env it will run in; one that
+#: names ``config`` gets the whole :class:`~shared_env.config.EnvConfig`.
+ENV_SETTINGS: dict[str, Callable[[EnvConfig], Any]] = {
+    "u_h_max": lambda config: config.U_h,
+    "dt": lambda config: config.dt,
+}
+#: The configuration keys behind :data:`ENV_SETTINGS` (for messages and overrides).
+ENV_SETTING_KEYS = {"u_h_max": "U_h", "dt": "dt"}
 
-def make_operator(name: str, **kwargs: Any) -> Operator:
-    """An operator by name (see :data:`OPERATORS`); keyword arguments go to its factory.
 
-    The env's ``u_h_max`` and ``dt`` may be passed to any operator: they are dropped for those
-    that do not take them.
-    """
-    if name not in OPERATORS:
-        raise ValueError(f"operator={name!r} is invalid: known operators are {sorted(OPERATORS)}")
-    factory = OPERATORS[name]
+def _parameters(factory: Callable[..., Any]) -> Mapping[str, inspect.Parameter]:
     target = factory.__init__ if inspect.isclass(factory) else factory
-    accepted = inspect.signature(target).parameters
-    for key in ("u_h_max", "dt"):
-        if key in kwargs and key not in accepted:
-            kwargs.pop(key)
-    return factory(**kwargs)
+    return inspect.signature(target).parameters
+
+
+def _call(factory: Callable[..., Any], config: EnvConfig | None, *args: Any, **kwargs: Any) -> Any:
+    """``factory(*args, **kwargs)`` with the env settings it names taken from ``config``."""
+    config = EnvConfig() if config is None else config
+    accepted = _parameters(factory)
+    if "config" in accepted:
+        kwargs["config"] = config
+    for key, read in ENV_SETTINGS.items():
+        if key in accepted:
+            kwargs[key] = read(config)
+    return factory(*args, **kwargs)
+
+
+def env_config(config: EnvConfig | Mapping[str, Any] | None = None) -> EnvConfig:
+    """The env configuration an operator is built for: an :class:`EnvConfig`, a mapping of
+    overrides of the defaults (as the env's ``config=`` takes), or None for the defaults."""
+    if config is None:
+        return EnvConfig()
+    if isinstance(config, EnvConfig):
+        return config
+    if isinstance(config, Mapping):
+        return EnvConfig.from_mapping(config)
+    raise ValueError(
+        f"config={config!r} is invalid: give an EnvConfig, a mapping of overrides or None"
+    )
+
+
+def _split_top_level(text: str) -> list[str]:
+    """``text`` split at the commas outside parentheses."""
+    parts, depth, current = [], 0, []
+    for char in text:
+        if char == "(":
+            depth += 1
+        elif char == ")":
+            depth -= 1
+            if depth < 0:
+                raise ValueError(f"operator spec {text!r} is invalid: unbalanced ')'")
+        if char == "," and depth == 0:
+            parts.append("".join(current))
+            current = []
+        else:
+            current.append(char)
+    if depth != 0:
+        raise ValueError(f"operator spec {text!r} is invalid: unbalanced '('")
+    parts.append("".join(current))
+    return [p.strip() for p in parts]
+
+
+def _spec_value(text: str) -> Any:
+    lowered = text.lower()
+    if lowered in ("true", "false"):
+        return lowered == "true"
+    if lowered in ("inf", "+inf", "-inf"):
+        return float(lowered)
+    try:
+        value = json.loads(text)
+    except ValueError:
+        return text
+    return value if isinstance(value, (int, float)) else text
+
+
+def parse_operator_spec(spec: str) -> tuple[str, dict[str, Any]]:
+    """``"name"`` or ``"name(key=value, ...)"`` as (name, keyword arguments).
+
+    Values are numbers, true/false, inf or text; a value may itself be a spec (an inner operator:
+    ``"delayed(inner=worst-case, tau=0.3)"``, ``"noisy(inner=delayed(tau=0.2), eps=0.5)"``).
+    """
+    text = spec.strip()
+    if "(" not in text:
+        if ")" in text or "=" in text or "," in text:
+            raise ValueError(f"operator spec {spec!r} is invalid: expected name(key=value, ...)")
+        return text, {}
+    name, _, rest = text.partition("(")
+    if not rest.endswith(")"):
+        raise ValueError(f"operator spec {spec!r} is invalid: it must end with ')'")
+    kwargs: dict[str, Any] = {}
+    body = rest[:-1].strip()
+    for part in _split_top_level(body) if body else []:
+        key, sep, value = part.partition("=")
+        key, value = key.strip(), value.strip()
+        if not sep or not key.isidentifier() or not value:
+            raise ValueError(f"operator spec {spec!r} is invalid: {part!r} is not key=value")
+        if key in kwargs:
+            raise ValueError(f"operator spec {spec!r} is invalid: {key!r} is given twice")
+        kwargs[key] = _spec_value(value)
+    return name.strip(), kwargs
+
+
+def make_operator(
+    name: str, config: EnvConfig | Mapping[str, Any] | None = None, **kwargs: Any
+) -> Operator:
+    """An operator by name (see :data:`OPERATORS`) for an env with configuration ``config``.
+
+    ``config`` is the env's :class:`~shared_env.config.EnvConfig` (or a mapping of overrides, or
+    None for the defaults); every operator takes what it needs from it (:data:`ENV_SETTINGS`: the
+    control period dt and U_h), and so do the operators that a wrapper builds by name. ``name``
+    may carry keyword arguments, ``"delayed(inner=worst-case, tau=0.3)"`` (see
+    :func:`parse_operator_spec`); the other keyword arguments go to the operator's factory.
+
+    ``u_h_max=`` and ``dt=`` are accepted as a shorthand for ``config={"U_h": ..., "dt": ...}``
+    when no config is given; given with a config they must agree with it (ValueError otherwise).
+    """
+    if not isinstance(name, str):
+        raise ValueError(f"operator={name!r} is invalid: give an operator name")
+    base, spec_kwargs = parse_operator_spec(name)
+    if base not in OPERATORS:
+        raise ValueError(f"operator={base!r} is invalid: known operators are {sorted(OPERATORS)}")
+    for key in spec_kwargs.keys() & kwargs.keys():
+        raise ValueError(f"operator {name!r}: {key!r} is given in the spec and as a keyword")
+    kwargs = {**spec_kwargs, **kwargs}
+    explicit = {key: kwargs.pop(key) for key in ENV_SETTINGS if key in kwargs}
+    resolved = env_config(config)
+    if explicit and config is None:
+        resolved = resolved.replace({ENV_SETTING_KEYS[k]: v for k, v in explicit.items()})
+    for key, value in explicit.items():
+        if ENV_SETTINGS[key](resolved) != value:
+            setting = ENV_SETTING_KEYS[key]
+            raise ValueError(
+                f"{key}={value!r} is invalid: the env's configuration has "
+                f"{setting}={ENV_SETTINGS[key](resolved)!r} (give one of the two)"
+            )
+    if "config" in kwargs:
+        raise ValueError("config is given twice: as the argument and among the keywords")
+    return _call(OPERATORS[base], resolved, **kwargs)
 
 
 __all__ = [
     "KeySchedule",
     "KeyboardRamp",
+    "ENV_SETTINGS",
     "MODELS_DIR",
     "OPERATORS",
     "PPO_MODELS",
@@ -151,5 +289,7 @@ __all__ = [
     "Waypoints",
     "WorstCaseAdversary",
     "Wrapper",
+    "env_config",
     "make_operator",
+    "parse_operator_spec",
 ]

@@ -31,8 +31,9 @@ def evaluate(
     Episodes run ``batch`` at a time in one vector env; each env runs one episode (its first)
     and the operator is reset (with the batch's first seed) before each batch. Returned keys:
     ``episodes``, ``success``, ``collision``, ``out_of_bounds``, ``timeout`` (rates in [0, 1],
-    summing to 1), ``mean_steps``, ``mean_intervention`` (mean of (omega - u_h)^2 over all
-    steps, rad^2/s^2) and ``mean_k_s``.
+    summing to 1), ``mean_steps``, ``mean_squared_intervention`` (mean of (omega - u_h)^2 over
+    all steps, rad^2/s^2: the quantity the intervention penalty of the reward weighs) and
+    ``mean_k_s``.
     """
     if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes={episodes!r} is invalid: must be an integer >= 1")
@@ -84,7 +85,7 @@ def evaluate(
     for key in OUTCOMES:
         result[key] = counts[key] / episodes
     result["mean_steps"] = steps_total / episodes
-    result["mean_intervention"] = intervention_total / max(steps_total, 1)
+    result["mean_squared_intervention"] = intervention_total / max(steps_total, 1)
     result["mean_k_s"] = k_s_total / max(steps_total, 1)
     return result
 
@@ -93,11 +94,14 @@ def evaluate(
 K_A2_BELOW, K_A2_ABOVE = 0.8, 1.2
 
 
-def conditions(adversarial: bool) -> list[tuple[str, str, dict[str, Any]]]:
+def conditions(
+    adversarial: bool, base: Mapping[str, Any] | None = None
+) -> list[tuple[str, str, dict[str, Any]]]:
     """(label, filter, config overrides) an operator is evaluated under.
 
     Every operator: the filter OFF and ON (default gains). Adversaries also: the filter ON with
-    k_a2 below U_h / 2 (guarantees voided, checked with ``guarantees="ignore"``).
+    k_a2 below U_h / 2 (guarantees voided, checked with ``guarantees="ignore"``). ``base`` are
+    overrides applied first in every condition (the condition's own keys win).
     """
     rows = [
         ("filter off", "none", {"guarantees": "ignore"}),
@@ -111,7 +115,7 @@ def conditions(adversarial: bool) -> list[tuple[str, str, dict[str, Any]]]:
                 {"guarantees": "ignore", "k_a2": K_A2_BELOW},
             )
         )
-    return rows
+    return [(label, name, {**dict(base or {}), **overrides}) for label, name, overrides in rows]
 
 
 def evaluation_rows(
@@ -120,25 +124,30 @@ def evaluation_rows(
     seed: int = 100_000,
     scenario: str = "paper-room",
     progress: bool = True,
+    config: Mapping[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
     """Outcome rates of each operator under :func:`conditions`, plus the lean-on-the-filter gap.
 
     ``operators`` maps a name to (operator, adversarial). The gap of a row is the operator's
     success with the filter ON (default gains) minus its success with the filter OFF: how much
     of its success it owes to the filter. Seeds ``seed .. seed + episodes - 1`` are the same
-    episodes for every operator and condition.
+    episodes for every operator and condition. ``config`` are overrides applied in every
+    condition (see :func:`conditions`); build the operators for the same configuration
+    (``agents.make_operator(name, config=config)``).
     """
     from tqdm.auto import tqdm
 
     jobs = [
         (name, op, label, filter_name, config)
         for name, (op, adversarial) in operators.items()
-        for label, filter_name, config in conditions(adversarial)
+        for label, filter_name, overrides in conditions(adversarial, config)
     ]
     rows: list[dict[str, Any]] = []
-    for name, op, label, filter_name, config in tqdm(jobs, disable=not progress, desc="evaluate"):
+    for name, op, label, filter_name, overrides in tqdm(
+        jobs, disable=not progress, desc="evaluate"
+    ):
         result = evaluate(
-            op, episodes, seed=seed, scenario=scenario, filter=filter_name, config=config
+            op, episodes, seed=seed, scenario=scenario, filter=filter_name, config=overrides
         )
         rows.append({"operator": name, "condition": label, **result})
     by_key = {(r["operator"], r["condition"]): r for r in rows}

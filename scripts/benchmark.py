@@ -1,25 +1,29 @@
-"""Benchmark safety filters: filters x operators x scenarios x seeds x config axes.
+"""Benchmark safety filters: filters x operators x scenarios x configurations x seeds.
 
 Writes one row per episode (episodes.parquet, episodes.csv), a summary with 95% confidence
-intervals and the worst case (summary.md, summary.csv, summary.png) and the resolved
-configuration (config.json) into --out. Finished cells are kept in --out/cells, so running the
-same command again after an interruption only runs the cells that are missing.
+intervals and the worst case (summary.md, summary.csv, summary.png), the safety/authority
+trade-off of the filters (tradeoff.png) and the resolved configuration (config.json) into
+--out. Finished cells are kept in --out/cells, so running the same command again after an
+interruption only runs the cells that are missing.
 
     python scripts/benchmark.py                     # the default preset, under a minute
     python scripts/benchmark.py --preset smoke      # CI
     python scripts/benchmark.py --preset stress     # dt, k_a2 around U_h/2, omega_max
     python scripts/benchmark.py --filters harmonic,cbf --operators worst-case \\
         --axis dt=0.02,0.1 --axis robot.actuator_tau=0,0.2 --seeds 20
+    python scripts/benchmark.py --operators 'goal-seeking,delayed(inner=worst-case, tau=0.3)' \
+        --variant paper: --variant slow:dt=0.1 --variant rate-limit:robot.omega_max=1
     python scripts/benchmark.py --engine ray        # a local Ray cluster (--address for one)
 
-Axis and --set values are numbers, inf, true/false or strings; keys are any configuration key
-(leaf names such as k_a2 or dotted ones such as robot.omega_max).
+Axis, --variant and --set values are numbers, inf, true/false or strings; keys are any
+configuration key (leaf names such as k_a2 or dotted ones such as robot.omega_max). Operators
+are names of agents.OPERATORS, optionally with arguments ('delayed(tau=0.3)'); each is built for
+its cell's configuration (dt, U_h). Ctrl-C stops the workers and keeps the finished cells.
 """
 
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 import sys
 from typing import Any
@@ -32,12 +36,9 @@ from shared_env.scenarios import SCENARIOS
 
 
 def operator_factory(name: str, config: EnvConfig) -> Any:
-    """An operator of agents.OPERATORS, told U_h if it takes ``u_h_max``."""
-    if name not in OPERATORS:
-        raise ValueError(f"operator={name!r} is invalid: known operators are {sorted(OPERATORS)}")
-    parameters = inspect.signature(OPERATORS[name]).parameters
-    kwargs = {"u_h_max": config.U_h} if "u_h_max" in parameters else {}
-    return make_operator(name, **kwargs)
+    """The operator ``name`` (an agents.OPERATORS name or spec) built for a cell's configuration:
+    it gets the cell's dt and U_h (:func:`agents.make_operator`)."""
+    return make_operator(name, config=config)
 
 
 def parse_value(text: str) -> Any:
@@ -62,7 +63,32 @@ def parse_assignment(text: str, option: str) -> tuple[str, list[Any]]:
 
 
 def split(text: str | None) -> list[str] | None:
-    return None if text is None else [t.strip() for t in text.split(",") if t.strip()]
+    """Comma-separated names; commas inside parentheses belong to an operator's arguments."""
+    if text is None:
+        return None
+    parts, depth, current = [], 0, ""
+    for char in text:
+        depth += {"(": 1, ")": -1}.get(char, 0)
+        if char == "," and depth == 0:
+            parts.append(current)
+            current = ""
+        else:
+            current += char
+    return [p.strip() for p in [*parts, current] if p.strip()]
+
+
+def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
+    """'label:key=v,key=v' (or 'label:' for the defaults) -> (label, overrides)."""
+    label, sep, body = text.partition(":")
+    if not sep or not label.strip():
+        raise SystemExit(f"--variant {text!r} is invalid: expected label:key=value[,key=value...]")
+    overrides: dict[str, Any] = {}
+    for part in (p for p in body.split(",") if p.strip()):
+        key, eq, value = part.partition("=")
+        if not eq or not key.strip():
+            raise SystemExit(f"--variant {text!r} is invalid: {part!r} is not key=value")
+        overrides[key.strip()] = parse_value(value)
+    return label.strip(), overrides
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -90,6 +116,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         default=[],
         metavar="KEY=V1,V2",
         help="a config axis to sweep (repeatable; replaces the preset's axes)",
+    )
+    parser.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        metavar="LABEL:KEY=V,...",
+        help="a named configuration run on its own, e.g. 'rate-limit:robot.omega_max=1' "
+        "(repeatable; replaces the preset's variants; 'paper:' for the defaults)",
     )
     parser.add_argument(
         "--set",
@@ -124,6 +158,9 @@ def build_sweep(args: argparse.Namespace) -> Sweep:
     axes = dict(preset.axes)
     if args.axis:
         axes = dict(parse_assignment(text, "--axis") for text in args.axis)
+    variants = {label: dict(overrides) for label, overrides in preset.variants}
+    if args.variant:
+        variants = dict(parse_variant(text) for text in args.variant)
     seeds = list(preset.seeds)
     if args.seeds is not None:
         if args.seeds < 1:
@@ -139,6 +176,7 @@ def build_sweep(args: argparse.Namespace) -> Sweep:
         axes=axes,
         base=base,
         name=args.preset,
+        variants=variants,
     )
 
 
@@ -154,19 +192,24 @@ def main(argv: list[str] | None = None) -> int:
         f"{sweep.n_episodes} episodes -> {out}",
         file=sys.stderr,
     )
-    result = run_sweep(
-        sweep,
-        out,
-        operator_factory,
-        engine=args.engine,
-        workers=args.workers,
-        address=args.address,
-        resume=not args.fresh,
-        progress=not args.no_progress,
-    )
+    try:
+        result = run_sweep(
+            sweep,
+            out,
+            operator_factory,
+            engine=args.engine,
+            workers=args.workers,
+            address=args.address,
+            resume=not args.fresh,
+            progress=not args.no_progress,
+        )
+    except KeyboardInterrupt:
+        print(f"interrupted; the finished cells are kept in {out}/cells", file=sys.stderr)
+        return 130
     print(result.files["summary_md"].read_text())
+    invalid = f" ({len(result.invalid)} invalid cell files run again)" if result.invalid else ""
     print(
-        f"ran {len(result.ran)} cells, reused {len(result.reused)}; wrote "
+        f"ran {len(result.ran)} cells, reused {len(result.reused)}{invalid}; wrote "
         + ", ".join(str(p) for p in result.files.values())
     )
     return 0

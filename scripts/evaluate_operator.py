@@ -21,6 +21,7 @@ import shared_env
 from agents import OPERATORS, PPO_MODELS, make_operator
 from agents.evaluation import OUTCOMES, evaluation_rows, markdown_table
 from shared_env.analysis.io import atomic_write_text, write_csv, write_json
+from shared_env.config import EnvConfig, overrides_from_text
 
 ADVERSARIES = {"ppo-adversary", "ppo-adversary-natural", "worst-case", "persistent-turn"}
 DEFAULT_OPERATORS = [*PPO_MODELS, "goal-seeking", "worst-case", "persistent-turn"]
@@ -40,6 +41,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--seed", type=int, default=100_000, help="first episode seed")
     parser.add_argument("--scenario", default="paper-room", help="evaluation scenario")
     parser.add_argument("--out", default="runs/evaluation", help="output folder")
+    parser.add_argument(
+        "--config",
+        default=None,
+        help="JSON overrides or a .json/.toml/.yaml file, applied in every condition",
+    )
     parser.add_argument("--threads", type=int, default=1, help="torch threads for PPO policies")
     return parser.parse_args(argv)
 
@@ -52,8 +58,16 @@ def main(argv: list[str] | None = None) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
-    operators = {name: (make_operator(name), name in ADVERSARIES) for name in args.operators}
-    rows = evaluation_rows(operators, args.episodes, args.seed, args.scenario)
+    overrides = overrides_from_text(args.config)
+    try:
+        config = EnvConfig.from_mapping({**overrides, "guarantees": "ignore"})
+        operators = {
+            name: (make_operator(name, config=config), name in ADVERSARIES)
+            for name in args.operators
+        }
+    except ValueError as error:
+        raise SystemExit(str(error)) from error
+    rows = evaluation_rows(operators, args.episodes, args.seed, args.scenario, config=overrides)
     columns = ["operator", "condition", *OUTCOMES, "lean_on_filter_gap", "mean_steps"]
     table = markdown_table(rows, columns)
     print(table)
@@ -72,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
             "episodes": args.episodes,
             "seed": args.seed,
             "scenario": args.scenario,
+            "config": overrides,
             "command": " ".join(
                 ["python", "scripts/evaluate_operator.py", *(argv or sys.argv[1:])]
             ),

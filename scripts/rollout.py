@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import inspect
 import sys
 import warnings
 from pathlib import Path
@@ -48,7 +47,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--scenario", default="paper-room", help=f"one of {sorted(shared_env.list_scenarios())}"
     )
     parser.add_argument("--start", default=None, help="named start (paper-single: Z1, Z2, Z3)")
-    parser.add_argument("--operator", default="goal-seeking", help=f"one of {sorted(OPERATORS)}")
+    parser.add_argument(
+        "--operator",
+        default="goal-seeking",
+        help=f"one of {sorted(OPERATORS)}, optionally with arguments: 'delayed(tau=0.3)'",
+    )
     parser.add_argument("--filter", default="harmonic", help=f"one of {shared_env.list_filters()}")
     parser.add_argument(
         "--episodes", type=int, default=10, help="number of episodes (seeds seed..seed+n-1)"
@@ -85,19 +88,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--no-figures", action="store_true", help="do not write the first episode's figures"
     )
     return parser.parse_args(argv)
-
-
-def operator_kwargs(name: str, config: shared_env.EnvConfig) -> dict[str, Any]:
-    """The env's U_h (``u_h_max``) and control period (``dt``) for operators that take them."""
-    factory = OPERATORS.get(name)
-    if factory is None:
-        return {}
-    try:
-        parameters = inspect.signature(factory).parameters
-    except (TypeError, ValueError):
-        return {}
-    offered = {"u_h_max": config.U_h, "dt": config.dt}
-    return {key: value for key, value in offered.items() if key in parameters}
 
 
 def has_figures_extra() -> bool:
@@ -178,7 +168,10 @@ def run_rollouts(args: argparse.Namespace) -> int:
     for warning in caught:
         print(f"note: {warning.message}", file=sys.stderr)
     base = env.unwrapped
-    operator = make_operator(args.operator, **operator_kwargs(args.operator, base.config))
+    try:
+        operator = make_operator(args.operator, config=base.config)
+    except ValueError as error:
+        raise SystemExit(str(error)) from error
     env = wrap_for_video(env, args, out)
     rows = []
     written: list[Path] = []

@@ -1,40 +1,51 @@
-"""Sweeps of safety filters x operators x scenarios x seeds x config axes, locally or on Ray.
+"""Sweeps of safety filters x operators x scenarios x configurations x seeds, locally or on Ray.
 
 A :class:`Sweep` is plain data: the filters (names of :data:`shared_env.filters.FILTERS`), the
 operators (names the caller's ``operator_factory`` understands), the scenarios (names of
 :data:`shared_env.scenarios.SCENARIOS`, optionally with a named start: ``"paper-single:Z2"``),
-the seeds, base configuration overrides and config axes (``{"dt": (0.02, 0.05), "k_a2": (0.2,
-1.2)}``, any key :class:`~shared_env.config.EnvConfig` accepts). The product of everything but
-the seeds is the list of *cells*; a cell runs all seeds in one process and yields one row per
-episode (:func:`run_cell`): the cell's coordinates, every metric of
-:func:`shared_env.analysis.metrics.episode_metrics`, whether the paper's guarantees hold for that
-filter and configuration (``guarantees_hold``), and the measured filter time per step.
+the seeds, base configuration overrides, named configuration *variants* (``{"dt=0.1": {"dt":
+0.1}, "rate limit": {"robot.omega_max": 1.0}}``, each run on its own) and config axes
+(``{"dt": (0.02, 0.05), "k_a2": (0.2, 1.2)}``, crossed; any key
+:class:`~shared_env.config.EnvConfig` accepts). The product of everything but the seeds is the
+list of *cells*; a cell runs all seeds in one process and yields one row per episode
+(:func:`run_cell`): the cell's coordinates, every metric of the registry
+:data:`shared_env.analysis.metrics.METRICS` (the measured filter time per step included) and
+whether the paper's guarantees hold for that filter and configuration (``guarantees_hold``).
 
 :func:`run_sweep` writes, under one output folder::
 
     config.json           the sweep and the resolved configuration of every cell
     cells/<key>.json      the rows of one finished cell (written atomically as it finishes)
     episodes.parquet      all rows (and episodes.csv), merged from the cell files
-    summary.md, summary.csv, summary.png   see :mod:`shared_env.analysis.report`
+    summary.md, summary.csv, summary.png, tradeoff.png   see :mod:`shared_env.analysis.report`
 
-A cell's key hashes everything that determines its rows, so re-running an interrupted sweep
-loads the finished cells and runs only the others; changing the sweep changes the keys of the
-cells it affects. Engines: ``"local"`` (a process pool, both cores by default; one worker runs
-in-process) and ``"ray"`` (a local Ray cluster, or ``address=`` for a running one); both run
-the same :func:`run_cell`, so rows are identical for the same seeds except the timing column.
+A cell's key hashes everything that determines its rows, the metric set included, so re-running
+an interrupted sweep loads the finished cells and runs only the others; changing the sweep or
+the metrics changes the keys of the cells it affects. A cell file records the number of rows
+it must hold and a checksum of them; a file that does not match (:func:`cell_file_problem`) is
+run again with a :class:`CellFileWarning`. Engines: ``"local"`` (a process pool, both cores by
+default, whose workers end with the sweep's process however it ends; one worker runs
+in-process) and ``"ray"`` (a local Ray cluster, or ``address=`` for a running one); both run the
+same :func:`run_cell`, so rows are identical for the same seeds except the timing column.
 
 Operators live in the ``agents`` package, which ``shared_env`` never imports: the caller passes
-``operator_factory(name, config) -> operator`` (``scripts/benchmark.py`` passes one built on
-``agents.make_operator``). It must be picklable (a module-level function) for the local engine.
+``operator_factory(name, config) -> operator``, which must build the operator for the cell's
+configuration (``scripts/benchmark.py`` passes ``agents.make_operator(name, config=config)``, so
+operators get the cell's dt and U_h). It must be picklable (a module-level function) for the
+local engine.
 """
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import itertools
 import json
 import math
 import os
+import signal
+import sys
+import threading
 import time
 import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -47,7 +58,15 @@ from typing import Any
 import numpy as np
 
 from shared_env.analysis.io import atomic_write_bytes, write_json
-from shared_env.analysis.metrics import BENCHMARK_METRICS, episode_metrics, filter_time_per_step
+from shared_env.analysis.metrics import (
+    CELL_COLUMNS,
+    METRICS,
+    VARIANT_COLUMN,
+    episode_metrics,
+    metric_set_signature,
+    timing_metrics,
+)
+from shared_env.analysis.report import write_report
 from shared_env.analysis.rollout import Trajectory, run_episode
 from shared_env.config import EnvConfig
 from shared_env.env import SharedControlEnv
@@ -58,12 +77,14 @@ from shared_env.scenarios import SCENARIOS, Episode, Scenario, make_scenario
 
 OperatorFactory = Callable[[str, EnvConfig], Any]
 
-#: Columns that identify a row's cell (followed by the axis columns and the seed).
-CELL_COLUMNS = ("filter", "operator", "scenario")
-#: Columns measured with a clock: they differ between runs; everything else is deterministic.
-TIMING_COLUMNS = ("filter_time_us",)
 #: Version of the row format; part of every cell key.
-ROW_FORMAT = 1
+ROW_FORMAT = 2
+#: Version of the cell file layout (:func:`write_cell`).
+CELL_FILE_FORMAT = 2
+
+
+class CellFileWarning(UserWarning):
+    """A stored cell file is unreadable or does not hold the cell's rows; it is run again."""
 
 
 def _canonical(value: Any) -> Any:
@@ -88,20 +109,27 @@ def parse_scenario(spec: str) -> Scenario:
     return scenario.with_start(start) if start else scenario
 
 
+Overrides = tuple[tuple[str, Any], ...]
+
+
 @dataclass(frozen=True)
 class Cell:
-    """One point of the sweep: a filter, an operator, a scenario and one value per axis."""
+    """One point of the sweep: a filter, an operator, a scenario, a configuration variant and one
+    value per axis."""
 
     filter: str
     operator: str
     scenario: str
     axes: tuple[tuple[str, Any], ...]
     seeds: tuple[int, ...]
-    base: tuple[tuple[str, Any], ...] = ()
+    base: Overrides = ()
+    variant: str = ""
+    variant_overrides: Overrides = ()
 
     def overrides(self) -> dict[str, Any]:
-        """The configuration overrides of this cell: the base ones, then the axis values."""
-        return {**dict(self.base), **dict(self.axes)}
+        """The configuration overrides of this cell: the base ones, the variant's, then the axis
+        values."""
+        return {**dict(self.base), **dict(self.variant_overrides), **dict(self.axes)}
 
     def config(self) -> EnvConfig:
         """The resolved configuration (guarantee checks are recorded per row, never raised)."""
@@ -109,9 +137,12 @@ class Cell:
 
     def key(self) -> str:
         """Hash of everything that determines the cell's rows (its file name): the filter's
-        settings, the scenario's definition, the resolved configuration, the seeds and the
-        package version. The operator is known by name only: change its name when changing
-        its behaviour, or run with ``resume=False``."""
+        settings, the scenario's definition, the resolved configuration, the variant, the seeds,
+        the metric set (every metric's name and version,
+        :func:`~shared_env.analysis.metrics.metric_set_signature`), the row format and the
+        package version. The operator is known by its name (with its arguments, if the name
+        carries them): change its name when changing its behaviour, or run with
+        ``resume=False``."""
         from shared_env import __version__
 
         config = self.config()
@@ -123,29 +154,47 @@ class Cell:
             "operator": self.operator,
             "scenario": self.scenario,
             "scenario_definition": parse_scenario(self.scenario).to_dict(),
+            "variant": self.variant,
             "config": config.to_dict(),
             "seeds": list(self.seeds),
+            "metrics": metric_set_signature(),
         }
         text = json.dumps(_canonical(payload), sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
+    def coordinates(self) -> dict[str, Any]:
+        """The columns that place a row in the sweep (without the seed)."""
+        out: dict[str, Any] = {c: getattr(self, c) for c in CELL_COLUMNS}
+        if self.variant:
+            out[VARIANT_COLUMN] = self.variant
+        out.update(dict(self.axes))
+        return out
+
     def label(self) -> str:
         """Short human-readable name."""
         axes = ", ".join(f"{k}={v}" for k, v in self.axes)
-        return f"{self.filter} / {self.operator} / {self.scenario}" + (f" [{axes}]" if axes else "")
+        parts = ", ".join(p for p in (self.variant, axes) if p)
+        name = f"{self.filter} / {self.operator} / {self.scenario}"
+        return f"{name} [{parts}]" if parts else name
 
 
 @dataclass(frozen=True)
 class Sweep:
-    """What to run (see the module docstring). Invalid names and values raise ValueError."""
+    """What to run (see the module docstring). Invalid names and values raise ValueError.
+
+    ``variants`` are named configurations (label, overrides), each applied over ``base``: a
+    sweep runs every variant, not their product, so a few chosen conditions (a longer control
+    period, a rate limit, ...) cost one variant each. The axes, if any, are crossed with them.
+    """
 
     filters: tuple[str, ...]
     operators: tuple[str, ...]
     scenarios: tuple[str, ...]
     seeds: tuple[int, ...]
     axes: tuple[tuple[str, tuple[Any, ...]], ...] = ()
-    base: tuple[tuple[str, Any], ...] = ()
+    base: Overrides = ()
     name: str = "custom"
+    variants: tuple[tuple[str, Overrides], ...] = ()
 
     def __post_init__(self) -> None:
         for group in ("filters", "operators", "scenarios", "seeds"):
@@ -162,10 +211,20 @@ class Sweep:
         if len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"seeds={self.seeds!r} is invalid: seeds must be distinct")
         EnvConfig.from_mapping(dict(self.base))
+        labels = [label for label, _ in self.variants]
+        if len(set(labels)) != len(labels):
+            raise ValueError(f"variants={labels!r} is invalid: labels must be distinct")
+        for label, overrides in self.variants:
+            if not isinstance(label, str) or not label.strip():
+                raise ValueError(f"variant label {label!r} is invalid: give a non-empty name")
+            try:
+                EnvConfig.from_mapping({**dict(self.base), **dict(overrides)})
+            except ValueError as error:
+                raise ValueError(f"variant {label!r} is invalid: {error}") from error
         for key, values in self.axes:
             if not values:
                 raise ValueError(f"axis {key!r} is invalid: it has no values")
-            if key in ("guarantees",):
+            if key in ("guarantees", VARIANT_COLUMN, *CELL_COLUMNS):
                 raise ValueError(f"axis {key!r} is invalid: it is not a model parameter")
             for value in values:
                 try:
@@ -183,6 +242,7 @@ class Sweep:
         axes: Mapping[str, Iterable[Any]] | None = None,
         base: Mapping[str, Any] | None = None,
         name: str = "custom",
+        variants: Mapping[str, Mapping[str, Any]] | None = None,
     ) -> Sweep:
         """A sweep from plain iterables and mappings."""
         return cls(
@@ -193,20 +253,32 @@ class Sweep:
             axes=tuple((str(k), tuple(v)) for k, v in (axes or {}).items()),
             base=tuple((str(k), v) for k, v in (base or {}).items()),
             name=name,
+            variants=tuple(
+                (str(label), tuple((str(k), v) for k, v in overrides.items()))
+                for label, overrides in (variants or {}).items()
+            ),
         )
 
     @property
     def axis_names(self) -> list[str]:
         return [key for key, _ in self.axes]
 
+    @property
+    def group_columns(self) -> list[str]:
+        """The columns beyond filter, operator and scenario that tell the sweep's cells apart:
+        the variant (if the sweep has variants) and the axes."""
+        return ([VARIANT_COLUMN] if self.variants else []) + self.axis_names
+
     def cells(self) -> list[Cell]:
-        """Every cell, in a fixed order (filters, operators, scenarios, then the axes)."""
+        """Every cell, in a fixed order (filters, operators, scenarios, variants, then axes)."""
         axis_values = [values for _, values in self.axes]
+        variants = self.variants or (("", ()),)
         out = []
         for f, o, s in itertools.product(self.filters, self.operators, self.scenarios):
-            for combo in itertools.product(*axis_values):
-                axes = tuple(zip(self.axis_names, combo, strict=True))
-                out.append(Cell(f, o, s, axes, self.seeds, self.base))
+            for label, overrides in variants:
+                for combo in itertools.product(*axis_values):
+                    axes = tuple(zip(self.axis_names, combo, strict=True))
+                    out.append(Cell(f, o, s, axes, self.seeds, self.base, label, overrides))
         return out
 
     @property
@@ -221,19 +293,26 @@ class Sweep:
                 "operators": list(self.operators),
                 "scenarios": list(self.scenarios),
                 "seeds": list(self.seeds),
+                "variants": {label: dict(overrides) for label, overrides in self.variants},
                 "axes": {k: list(v) for k, v in self.axes},
                 "base": dict(self.base),
             }
         )
 
 
-#: Named sweeps. ``smoke`` is for CI (36 episodes, about 10 s on two cores); ``default`` is what
-#: a new user runs first (every filter x three operators x 10 seeds, 240 episodes, about 25 s on
-#: two cores); ``stress`` exposes where the ideal-plant guarantees stop holding: control period,
-#: robust gain below and above U_h/2 and a rate limit (360 episodes, about 1.5 min). Actuator lag
-#: and sensor noise are axes too (``robot.actuator_tau``, ``robot.position_noise``). The smoke
-#: preset's k_a1 = 16 meets the corrected Eq. (28) for the paper's obstacles, so the paper's
-#: guarantees hold there.
+#: The operator of the default preset with an input delay: the worst-case adversary acting on
+#: observations 0.3 s old (a human reaction time).
+DELAYED_ADVERSARY = "delayed(inner=worst-case, tau=0.3)"
+
+#: Named sweeps. ``smoke`` is for CI (36 episodes, a few seconds on two cores). ``default`` is
+#: what a new user runs first: every filter against a competent operator, the worst-case
+#: adversary and the same adversary with a 0.3 s input delay, under four configurations chosen
+#: so that the filters differ: the paper's defaults, a control period of 0.1 s, a turn-rate limit
+#: of 1 rad/s and a small allocation steepness beta = 0.2 (8 seeds, 768 episodes, about 40 s on
+#: two cores). ``stress`` crosses control period, robust gain below and above U_h/2 and a rate
+#: limit (360 episodes, about 1.5 min). Actuator lag and sensor noise are axes too
+#: (``robot.actuator_tau``, ``robot.position_noise``). The smoke preset's k_a1 = 16 meets the
+#: corrected Eq. (28) for the paper's obstacles, so the paper's guarantees hold there.
 PRESETS: dict[str, Sweep] = {
     "smoke": Sweep.build(
         filters=("harmonic", "cbf", "none"),
@@ -246,9 +325,15 @@ PRESETS: dict[str, Sweep] = {
     ),
     "default": Sweep.build(
         filters=tuple(FILTERS),
-        operators=("idle", "goal-seeking", "worst-case"),
+        operators=("goal-seeking", "worst-case", DELAYED_ADVERSARY),
         scenarios=("paper-room",),
-        seeds=range(10),
+        seeds=range(8),
+        variants={
+            "paper": {},
+            "dt=0.1": {"dt": 0.1},
+            "omega_max=1": {"robot.omega_max": 1.0},
+            "beta=0.2": {"beta": 0.2},
+        },
         name="default",
     ),
     "stress": Sweep.build(
@@ -324,7 +409,11 @@ def replay_filter_time(trajectory: Trajectory, filter_name: str, config: EnvConf
 
 
 def run_cell(cell: Cell, operator_factory: OperatorFactory) -> list[dict[str, Any]]:
-    """Run every seed of one cell; one row per episode (deterministic except TIMING_COLUMNS)."""
+    """Run every seed of one cell; one row per episode (deterministic except the timing metrics).
+
+    A row holds the cell's key and coordinates (:meth:`Cell.coordinates`), the seed, every
+    metric of :data:`~shared_env.analysis.metrics.METRICS` and ``guarantees_hold``.
+    """
     config = cell.config()
     scenario = parse_scenario(cell.scenario)
     with warnings.catch_warnings():
@@ -332,21 +421,14 @@ def run_cell(cell: Cell, operator_factory: OperatorFactory) -> list[dict[str, An
         env = SharedControlEnv(scenario=scenario, filter=cell.filter, config=config)
     operator = operator_factory(cell.operator, config)
     promised = guarantees_hold(cell.filter, config, scenario)
+    key = cell.key()
     rows = []
     for seed in cell.seeds:
         trajectory = run_episode(env, operator, seed=int(seed))
-        row: dict[str, Any] = {
-            "cell": cell.key(),
-            "filter": cell.filter,
-            "operator": cell.operator,
-            "scenario": cell.scenario,
-        }
-        row.update(dict(cell.axes))
-        row["seed"] = int(seed)
-        row.update(episode_metrics(trajectory, config))
-        row["guarantees_hold"] = promised
+        row: dict[str, Any] = {"cell": key, **cell.coordinates(), "seed": int(seed)}
         durations = replay_filter_time(trajectory, cell.filter, config)
-        row["filter_time_us"] = 1e6 * filter_time_per_step(durations)
+        row.update(episode_metrics(trajectory, config, filter_durations=durations))
+        row["guarantees_hold"] = promised
         rows.append(row)
     env.close()
     return rows
@@ -368,23 +450,88 @@ def _json_value(value: Any) -> Any:
     return value
 
 
+def rows_checksum(rows: Sequence[Mapping[str, Any]]) -> str:
+    """SHA-256 of the rows' canonical JSON text (keys sorted; NaN and inf as JSON extensions)."""
+    text = json.dumps([dict(row) for row in rows], sort_keys=True, allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def write_cell(folder: Path, cell: Cell, rows: Sequence[Mapping[str, Any]]) -> Path:
-    """The rows of a finished cell as ``folder/<key>.json`` (atomic; NaN/inf kept exact)."""
+    """The rows of a finished cell as ``folder/<key>.json`` (atomic; NaN/inf kept exact), with
+    the number of rows expected (one per seed), the seeds and a checksum of the rows, so that
+    :func:`read_cell` can tell a complete cell file from a damaged one."""
+    clean = [{k: _json_value(v) for k, v in row.items()} for row in rows]
     payload = {
+        "format": CELL_FILE_FORMAT,
         "cell": cell.key(),
         "label": cell.label(),
-        "rows": [{k: _json_value(v) for k, v in row.items()} for row in rows],
+        "expected_rows": len(cell.seeds),
+        "seeds": list(cell.seeds),
+        "checksum": rows_checksum(clean),
+        "rows": clean,
     }
     text = json.dumps(payload, indent=1, allow_nan=True)
     return atomic_write_bytes(folder / f"{cell.key()}.json", text.encode())
 
 
-def read_cell(path: Path) -> list[dict[str, Any]] | None:
-    """Rows of a cell file, or None if it is unreadable (it is then run again)."""
+def cell_file_problem(payload: Any, cell: Cell) -> str | None:
+    """What is wrong with a cell file's content for ``cell``, or None if it holds the cell's
+    rows: the layout, the key, one row per seed in order, every metric column and the checksum."""
+    if not isinstance(payload, dict):
+        return f"the file holds a JSON {type(payload).__name__}, not an object"
+    if payload.get("format") != CELL_FILE_FORMAT:
+        return f"format={payload.get('format')!r}, expected {CELL_FILE_FORMAT}"
+    if payload.get("cell") != cell.key():
+        return f"cell={payload.get('cell')!r} is not this cell's key {cell.key()!r}"
+    rows = payload.get("rows")
+    if not isinstance(rows, list) or not all(isinstance(row, dict) for row in rows):
+        return f"rows is a {type(rows).__name__}, not a list of objects"
+    expected = payload.get("expected_rows")
+    if expected != len(cell.seeds) or payload.get("seeds") != list(cell.seeds):
+        return f"expected_rows={expected!r} and seeds do not match the cell's {len(cell.seeds)}"
+    if len(rows) != expected:
+        return f"{len(rows)} rows, expected {expected}"
+    if [row.get("seed") for row in rows] != list(cell.seeds):
+        return "the rows' seeds are not the cell's seeds in order (dropped or duplicated rows)"
+    missing = [name for name in METRICS if any(name not in row for row in rows)]
+    if missing:
+        return f"rows lack the metrics {missing}"
+    if payload.get("checksum") != rows_checksum(rows):
+        return "the checksum does not match the rows"
+    return None
+
+
+def _load_cell(path: Path, cell: Cell) -> tuple[list[dict[str, Any]] | None, str | None]:
+    """(rows, None) for a valid cell file, (None, None) for a missing one, (None, problem)."""
+    if not path.exists():
+        return None, None
     try:
-        return json.loads(path.read_text())["rows"]
-    except (OSError, ValueError, KeyError):
-        return None
+        payload = json.loads(path.read_text())
+    except (OSError, ValueError) as error:
+        return None, f"unreadable ({error})"
+    problem = cell_file_problem(payload, cell)
+    return (None, problem) if problem is not None else (payload["rows"], None)
+
+
+def _warn_invalid(path: Path, cell: Cell, problem: str) -> None:
+    warnings.warn(
+        f"cell file {path} is invalid: {problem}; running {cell.label()} again",
+        CellFileWarning,
+        stacklevel=3,
+    )
+
+
+def read_cell(path: Path, cell: Cell) -> list[dict[str, Any]] | None:
+    """The rows of ``cell`` stored at ``path``, or None when it must be run (again).
+
+    A missing file is silently None. A file that cannot be read or parsed, or whose content is
+    not the cell's complete rows (:func:`cell_file_problem`), is None with a
+    :class:`CellFileWarning` naming the file and the problem.
+    """
+    rows, problem = _load_cell(path, cell)
+    if problem is not None:
+        _warn_invalid(path, cell, problem)
+    return rows
 
 
 # --- engines ----------------------------------------------------------------------------------
@@ -395,6 +542,7 @@ class SweepResult:
     rows: list[dict[str, Any]]
     ran: list[str] = field(default_factory=list)
     reused: list[str] = field(default_factory=list)
+    invalid: list[str] = field(default_factory=list)
     files: dict[str, Path] = field(default_factory=dict)
 
     def frame(self) -> Any:
@@ -410,6 +558,56 @@ def _progress(total: int, enabled: bool, description: str) -> Any:
     return tqdm(total=total, disable=not enabled, desc=description, unit="episode")
 
 
+#: prctl option: the signal a process receives when its parent dies (linux/prctl.h).
+_PR_SET_PDEATHSIG = 1
+#: Seconds between a pool worker's checks that its parent is still alive.
+PARENT_POLL_S = 0.5
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """Make this process end when ``parent_pid`` (its parent) does, however the parent ends.
+
+    On Linux the kernel sends SIGKILL at the parent's death (``prctl(PR_SET_PDEATHSIG)``); on
+    every platform a daemon thread also polls ``os.getppid()`` every :data:`PARENT_POLL_S`
+    seconds and exits when the process has been re-parented. A parent that died before this
+    call is caught by the first check.
+    """
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - libc without prctl
+            pass
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(PARENT_POLL_S)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _worker_initializer(parent_pid: int) -> None:
+    """Start of a pool worker: die with the parent, and leave Ctrl-C (SIGINT, which a terminal
+    sends to the whole process group) to the parent, which stops the workers itself."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _exit_with_parent(parent_pid)
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Cancel the queued cells and end the pool's workers now (running cells are lost)."""
+    workers = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in workers:
+        if process.is_alive():
+            process.kill()
+    for process in workers:
+        process.join(timeout=5)
+
+
 def _run_local(
     pending: list[Cell],
     operator_factory: OperatorFactory,
@@ -419,7 +617,9 @@ def _run_local(
     """Run cells in this process (one worker) or a pool of fresh ("spawn") processes.
 
     ``on_done`` runs in this process as each cell finishes, so finished cells are saved even if
-    the sweep is interrupted later.
+    the sweep is interrupted later. Pool workers end with this process: at its death, even by
+    SIGKILL (:func:`_exit_with_parent`), and on any exception here, KeyboardInterrupt included,
+    which ends them before it propagates.
     """
     if workers <= 1:
         for cell in pending:
@@ -428,13 +628,23 @@ def _run_local(
             on_done(cell, rows)
         return
     by_key = {cell.key(): cell for cell in pending}
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+    pool = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=get_context("spawn"),
+        initializer=_worker_initializer,
+        initargs=(os.getpid(),),
+    )
+    try:
         futures = {pool.submit(_run_cell_job, cell, operator_factory) for cell in pending}
         while futures:
             done, futures = wait(futures, return_when=FIRST_COMPLETED)
             for future in done:
                 key, rows = future.result()
                 on_done(by_key[key], rows)
+    except BaseException:
+        _stop_workers(pool)
+        raise
+    pool.shutdown(wait=True)
 
 
 def _project_root() -> str:
@@ -551,7 +761,11 @@ def run_sweep(
     result = SweepResult(rows=[])
     if resume:
         for cell in cells:
-            rows = read_cell(cells_dir / f"{cell.key()}.json")
+            path = cells_dir / f"{cell.key()}.json"
+            rows, problem = _load_cell(path, cell)
+            if problem is not None:
+                _warn_invalid(path, cell, problem)
+                result.invalid.append(cell.key())
             if rows is not None:
                 finished[cell.key()] = rows
                 result.reused.append(cell.key())
@@ -575,26 +789,31 @@ def run_sweep(
         bar.close()
     result.rows = [row for cell in cells for row in finished[cell.key()]]
     if report:
-        from shared_env.analysis.report import write_report
-
-        files.update(write_report(result.rows, sweep.axis_names, out))
+        files.update(write_report(result.rows, sweep.group_columns, out))
     result.files = files
     return result
 
 
 def deterministic_columns(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """Rows without the clock-measured columns (what must agree between engines and runs)."""
-    return [{k: v for k, v in row.items() if k not in TIMING_COLUMNS} for row in rows]
+    timing = set(timing_metrics())
+    return [{k: v for k, v in row.items() if k not in timing} for row in rows]
 
 
 __all__ = [
-    "BENCHMARK_METRICS",
     "CELL_COLUMNS",
+    "CELL_FILE_FORMAT",
+    "DELAYED_ADVERSARY",
     "PRESETS",
-    "TIMING_COLUMNS",
+    "VARIANT_COLUMN",
     "Cell",
+    "CellFileWarning",
     "Sweep",
     "SweepResult",
+    "cell_file_problem",
+    "read_cell",
+    "rows_checksum",
+    "write_cell",
     "deterministic_columns",
     "guarantees_hold",
     "parse_scenario",

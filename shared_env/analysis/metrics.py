@@ -1,35 +1,25 @@
 """Per-episode metrics of a recorded rollout (one definition each, used by scripts and benchmarks).
 
 A :class:`~shared_env.analysis.rollout.Trajectory` holds one row per step; each metric here
-reads it.
-:func:`episode_summary` gives the core metrics (:data:`CORE_METRICS`) that ``scripts/rollout.py``
-prints; :func:`episode_metrics` gives every metric of the benchmark (:data:`BENCHMARK_METRICS`):
+reads it. :func:`episode_summary` gives the core metrics (:data:`CORE_METRICS`) that
+``scripts/rollout.py`` prints. The benchmark's metrics form a registry, :data:`METRICS`: each
+:class:`Metric` is declared once with its name, which direction is better, whether it is a
+yes/no outcome, its unit, a description and the function computing it. The registry gives the
+columns of the benchmark's episode rows (:func:`episode_metrics`), the statistics of its
+summary (``shared_env.analysis.report``) and part of every benchmark cell's key
+(:func:`metric_set_signature`), so stored cells computed with another metric set are never
+reused. Adding a metric is one :func:`register_metric` call (or one entry of the list below).
 
-=============================  ==============================================================
-metric                         definition
-=============================  ==============================================================
-collision                      some step's arc came closer than r_o to an obstacle centre
-R_m                            Eq. (29): least distance to an obstacle centre (m)
-min_clearance                  least d - r_o (m); negative on a collision
-time_in_danger                 seconds the filter decided inside a danger set M_d
-success / timeout              reached the target / ran out of steps with no other outcome
-time_to_target                 seconds until the target was reached (NaN without success)
-path_length                    length of the travelled arcs (m)
-intervention_rate              fraction of steps with |omega_command - u_h| > threshold
-mean_intervention              mean |omega_command - u_h| (rad/s)
-integrated_intervention        sum of |omega_command - u_h| dt (rad)
-mean_k_s                       mean allocation k_s
-full_authority_fraction        fraction of steps with k_s = 0 (omega = u_h by construction)
-hunting                        number of entries into a danger set M_d
-omega_sign_changes_per_s       sign changes of the applied omega per second
-omega_rate_rms                 RMS of (omega_k - omega_{k-1}) / dt (rad/s^2)
-convergence_events             field activations (a new goal point, Sec. 3.3)
-convergence_time_max           longest time for |theta_tilde| to fall below the tolerance
-convergence_bound_ratio_max    largest measured time / corrected bound (theory module)
-convergence_bound_violations   activations whose error outlived bound + one step
-infeasible_steps               steps where the filter found no command meeting its constraints
-fallback_steps                 steps whose command came from the filter's fallback rule
-=============================  ==============================================================
+The registered metrics, in table order: steps; collision, success, out_of_bounds, timeout (yes/no
+outcomes); R_m (Eq. 29) and min_clearance (least d - r_o); time_in_danger, time_to_target,
+path_length; intervention_rate (share of steps with |omega_command - u_h| above
+:data:`INTERVENTION_THRESHOLD`), mean_abs_intervention (mean |omega_command - u_h|, rad/s),
+integrated_abs_intervention (sum of |omega_command - u_h| dt, rad); mean_k_s,
+full_authority_fraction (share of steps with k_s = 0); hunting (entries into M_d);
+omega_sign_changes_per_s and omega_rate_rms (chattering); convergence_events,
+convergence_time_max, convergence_bound_ratio_max and convergence_bound_violations (theta_tilde
+after each field activation against the corrected bound); infeasible_steps, fallback_steps;
+filter_time_us (measured with a clock).
 
 omega_command is the filter's rate before the plant's limits, so the intervention metrics measure
 the filter and not the actuator; the chattering metrics use the applied omega.
@@ -38,7 +28,9 @@ the filter and not the actuator; the chattering metrics use the applied omega.
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
 
 import numpy as np
 
@@ -51,7 +43,13 @@ INTERVENTION_THRESHOLD = 0.05
 #: sliding mode of Eq. (12) keeps a residual of the order of (k_a1 + 2 k_a2) dt around 0.
 CONVERGENCE_TOLERANCE = 0.1
 
-#: Metric names in the order tables print them.
+#: Columns that identify the cell of a benchmark row (followed by the sweep's variant and axis
+#: columns and the seed).
+CELL_COLUMNS = ("filter", "operator", "scenario")
+#: Column of a benchmark row's configuration variant (when the sweep has variants).
+VARIANT_COLUMN = "variant"
+
+#: Metric names that ``scripts/rollout.py`` prints, in table order.
 CORE_METRICS = (
     "steps",
     "collision",
@@ -113,35 +111,6 @@ def episode_summary(trajectory: Any, dt: float) -> dict[str, Any]:
     }
 
 
-#: Every per-episode metric of :func:`episode_metrics`, in table order.
-BENCHMARK_METRICS = (
-    "steps",
-    "collision",
-    "success",
-    "out_of_bounds",
-    "timeout",
-    "R_m",
-    "min_clearance",
-    "time_in_danger",
-    "time_to_target",
-    "path_length",
-    "intervention_rate",
-    "mean_intervention",
-    "integrated_intervention",
-    "mean_k_s",
-    "full_authority_fraction",
-    "hunting",
-    "omega_sign_changes_per_s",
-    "omega_rate_rms",
-    "convergence_events",
-    "convergence_time_max",
-    "convergence_bound_ratio_max",
-    "convergence_bound_violations",
-    "infeasible_steps",
-    "fallback_steps",
-)
-
-
 def collided(trajectory: Any) -> bool:
     """Some step's exact arc came closer than r_o to an obstacle (the env's collision flag)."""
     values = trajectory.column("step_clearance")
@@ -177,12 +146,16 @@ def intervention(
     if threshold < 0 or not math.isfinite(threshold):
         raise ValueError(f"threshold={threshold!r} is invalid: must be a finite number >= 0")
     if not len(trajectory):
-        return {"intervention_rate": 0.0, "mean_intervention": 0.0, "integrated_intervention": 0.0}
+        return {
+            "intervention_rate": 0.0,
+            "mean_abs_intervention": 0.0,
+            "integrated_abs_intervention": 0.0,
+        }
     gap = np.abs(trajectory.column("omega_command") - trajectory.column("u_h"))
     return {
         "intervention_rate": float(np.mean(gap > threshold)),
-        "mean_intervention": float(np.mean(gap)),
-        "integrated_intervention": float(np.sum(gap) * dt),
+        "mean_abs_intervention": float(np.mean(gap)),
+        "integrated_abs_intervention": float(np.sum(gap) * dt),
     }
 
 
@@ -308,27 +281,337 @@ def filter_time_per_step(durations_s: Any) -> float:
     return float(np.mean(values))
 
 
+# --- the registry -----------------------------------------------------------------------------
+Better = Literal["higher", "lower"]
+
+
+class EpisodeView:
+    """One episode as the metrics read it: the trajectory (each column read once), the
+    configuration it ran with and, when the caller measured them, the filter's per-step wall
+    times (s). Attributes other than these are the trajectory's."""
+
+    def __init__(
+        self, trajectory: Any, config: Any, filter_durations: Sequence[float] | None = None
+    ) -> None:
+        self.trajectory = trajectory
+        self.config = config
+        self.filter_durations = filter_durations
+        self._columns: dict[str, np.ndarray] = {}
+        self._groups: dict[Callable[..., Any], Any] = {}
+
+    def __len__(self) -> int:
+        return len(self.trajectory)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.trajectory, name)
+
+    def column(self, key: str) -> np.ndarray:
+        """The values of one recorded key over the steps (read once)."""
+        if key not in self._columns:
+            self._columns[key] = self.trajectory.column(key)
+        return self._columns[key]
+
+    def group(self, compute: Callable[[EpisodeView], Mapping[str, Any]]) -> Mapping[str, Any]:
+        """``compute(self)``, evaluated once: several metrics that share one computation."""
+        if compute not in self._groups:
+            self._groups[compute] = compute(self)
+        return self._groups[compute]
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One per-episode metric, declared once for the tables, the summary and the cell key.
+
+    Attributes:
+        name: column name in the episode rows and prefix of the summary's columns.
+        better: "higher" or "lower": which direction is better (the summary's worst episode is
+            the opposite extreme).
+        binary: a yes/no outcome (summarised as a rate with a Wilson interval) rather than a
+            continuous value (Student-t interval).
+        unit: physical unit ("" for counts, rates and flags).
+        description: what it measures, in one line.
+        compute: ``compute(view) -> value`` for an :class:`EpisodeView`.
+        version: raise it when the definition changes, so stored benchmark cells computed with
+            the old definition are recomputed.
+        in_table: shown in the Markdown summary (the CSV has every metric).
+        timing: measured with a clock, so it differs between runs of the same episode.
+    """
+
+    name: str
+    better: Better
+    binary: bool
+    unit: str
+    description: str
+    compute: Callable[[EpisodeView], Any]
+    version: int = 1
+    in_table: bool = False
+    timing: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.name.isidentifier():
+            raise ValueError(f"name={self.name!r} is invalid: a metric name is an identifier")
+        if self.better not in ("higher", "lower"):
+            raise ValueError(f"better={self.better!r} is invalid: choose 'higher' or 'lower'")
+        if not isinstance(self.version, int) or self.version < 1:
+            raise ValueError(f"version={self.version!r} is invalid: an integer >= 1")
+
+    def worst(self, values: Sequence[float]) -> float:
+        """The worst of some values: the minimum if higher is better, else the maximum."""
+        return float(min(values) if self.better == "higher" else max(values))
+
+
+#: Every benchmark metric by name, in table order; add one with :func:`register_metric`.
+METRICS: dict[str, Metric] = {}
+
+
+def register_metric(metric: Metric) -> Metric:
+    """Add a metric to :data:`METRICS` (ValueError if its name is taken)."""
+    if metric.name in METRICS:
+        raise ValueError(f"metric {metric.name!r} is invalid: a metric of that name exists")
+    METRICS[metric.name] = metric
+    return metric
+
+
+def metric_set_signature(metrics: Mapping[str, Metric] | None = None) -> dict[str, Any]:
+    """What determines the metric columns: every metric's name and version, and the thresholds
+    the definitions use. Part of every benchmark cell key."""
+    chosen = METRICS if metrics is None else metrics
+    return {
+        "metrics": [[m.name, m.version] for m in chosen.values()],
+        "intervention_threshold": INTERVENTION_THRESHOLD,
+        "convergence_tolerance": CONVERGENCE_TOLERANCE,
+    }
+
+
+def _intervention_group(view: EpisodeView) -> dict[str, float]:
+    return intervention(view, view.config.dt)
+
+
+def _chattering_group(view: EpisodeView) -> dict[str, float]:
+    return chattering(view, view.config.dt)
+
+
+def _convergence_group(view: EpisodeView) -> dict[str, float]:
+    ctrl = view.config.controller
+    return convergence(view, view.config.dt, ctrl.k_a1, ctrl.alpha, ctrl.eps)
+
+
+def _from(group: Callable[[EpisodeView], Mapping[str, Any]], key: str) -> Callable[..., Any]:
+    def compute(view: EpisodeView) -> Any:
+        return view.group(group)[key]
+
+    compute.__name__ = key
+    return compute
+
+
+def _filter_time_us(view: EpisodeView) -> float:
+    if view.filter_durations is None:
+        return math.nan
+    return 1e6 * filter_time_per_step(view.filter_durations)
+
+
+def _outcome(key: str) -> Callable[[EpisodeView], bool]:
+    def compute(view: EpisodeView) -> bool:
+        return bool(view.last_info.get(key, False))
+
+    compute.__name__ = key
+    return compute
+
+
+def _timeout(view: EpisodeView) -> bool:
+    last = view.last_info
+    ended = any(bool(last.get(k, False)) for k in ("collision", "success", "out_of_bounds"))
+    return bool(view.truncated and not ended)
+
+
+for _metric in (
+    Metric("steps", "lower", False, "", "steps of the episode", len),
+    Metric(
+        "collision",
+        "lower",
+        True,
+        "",
+        "some step's arc came closer than r_o to an obstacle centre",
+        collided,
+        in_table=True,
+    ),
+    Metric("success", "higher", True, "", "reached the target", _outcome("success"), in_table=True),
+    Metric("out_of_bounds", "lower", True, "", "left the workspace", _outcome("out_of_bounds")),
+    Metric("timeout", "lower", True, "", "ran out of steps with no other outcome", _timeout),
+    Metric(
+        "R_m",
+        "higher",
+        False,
+        "m",
+        "Eq. (29): least distance to an obstacle centre",
+        min_center_distance,
+        in_table=True,
+    ),
+    Metric(
+        "min_clearance",
+        "higher",
+        False,
+        "m",
+        "least d - r_o; negative on a collision",
+        min_clearance,
+        in_table=True,
+    ),
+    Metric(
+        "time_in_danger",
+        "lower",
+        False,
+        "s",
+        "time the filter decided inside a danger set M_d",
+        lambda view: time_in_danger(view, view.config.dt),
+    ),
+    Metric(
+        "time_to_target",
+        "lower",
+        False,
+        "s",
+        "time until the target was reached (NaN without success)",
+        lambda view: time_to_target(view, view.config.dt),
+    ),
+    Metric(
+        "path_length",
+        "lower",
+        False,
+        "m",
+        "length of the travelled arcs",
+        lambda view: path_length(view, view.config.dt),
+    ),
+    Metric(
+        "intervention_rate",
+        "lower",
+        False,
+        "",
+        "fraction of steps with |omega_command - u_h| > INTERVENTION_THRESHOLD",
+        _from(_intervention_group, "intervention_rate"),
+        in_table=True,
+    ),
+    Metric(
+        "mean_abs_intervention",
+        "lower",
+        False,
+        "rad/s",
+        "mean |omega_command - u_h|",
+        _from(_intervention_group, "mean_abs_intervention"),
+        in_table=True,
+    ),
+    Metric(
+        "integrated_abs_intervention",
+        "lower",
+        False,
+        "rad",
+        "sum of |omega_command - u_h| dt",
+        _from(_intervention_group, "integrated_abs_intervention"),
+    ),
+    Metric("mean_k_s", "lower", False, "", "mean allocation k_s", mean_allocation, in_table=True),
+    Metric(
+        "full_authority_fraction",
+        "higher",
+        False,
+        "",
+        "fraction of steps with k_s = 0 (omega = u_h by construction)",
+        full_authority_fraction,
+    ),
+    Metric("hunting", "lower", False, "", "entries into a danger set M_d", hunting, in_table=True),
+    Metric(
+        "omega_sign_changes_per_s",
+        "lower",
+        False,
+        "1/s",
+        "sign changes of the applied omega per second",
+        _from(_chattering_group, "omega_sign_changes_per_s"),
+        in_table=True,
+    ),
+    Metric(
+        "omega_rate_rms",
+        "lower",
+        False,
+        "rad/s^2",
+        "RMS of (omega_k - omega_{k-1}) / dt",
+        _from(_chattering_group, "omega_rate_rms"),
+    ),
+    Metric(
+        "convergence_events",
+        "lower",
+        False,
+        "",
+        "field activations (a new goal point, Sec. 3.3)",
+        _from(_convergence_group, "convergence_events"),
+    ),
+    Metric(
+        "convergence_time_max",
+        "lower",
+        False,
+        "s",
+        "longest time for |theta_tilde| to fall below CONVERGENCE_TOLERANCE",
+        _from(_convergence_group, "convergence_time_max"),
+    ),
+    Metric(
+        "convergence_bound_ratio_max",
+        "lower",
+        False,
+        "",
+        "largest measured convergence time / corrected bound",
+        _from(_convergence_group, "convergence_bound_ratio_max"),
+    ),
+    Metric(
+        "convergence_bound_violations",
+        "lower",
+        False,
+        "",
+        "activations whose heading error outlived the bound + one step",
+        _from(_convergence_group, "convergence_bound_violations"),
+        in_table=True,
+    ),
+    Metric(
+        "infeasible_steps",
+        "lower",
+        False,
+        "",
+        "steps where the filter found no command meeting its constraints",
+        lambda view: fallback_counts(view)["infeasible_steps"],
+    ),
+    Metric(
+        "fallback_steps",
+        "lower",
+        False,
+        "",
+        "steps whose command came from the filter's fallback rule",
+        lambda view: fallback_counts(view)["fallback_steps"],
+        in_table=True,
+    ),
+    Metric(
+        "filter_time_us",
+        "lower",
+        False,
+        "us",
+        "wall time of one direct filter call (Python call overhead included)",
+        _filter_time_us,
+        in_table=True,
+        timing=True,
+    ),
+):
+    register_metric(_metric)
+
+
+def timing_metrics() -> tuple[str, ...]:
+    """Names of the metrics measured with a clock (they differ between runs)."""
+    return tuple(name for name, m in METRICS.items() if m.timing)
+
+
 def episode_metrics(
-    trajectory: Any,
-    config: Any,
-    *,
-    intervention_threshold: float = INTERVENTION_THRESHOLD,
-    convergence_tolerance: float = CONVERGENCE_TOLERANCE,
+    trajectory: Any, config: Any, filter_durations: Sequence[float] | None = None
 ) -> dict[str, Any]:
-    """Every metric of :data:`BENCHMARK_METRICS` for one episode run with ``config``."""
-    dt = config.dt
-    ctrl = config.controller
-    row = episode_summary(trajectory, dt)
-    row["collision"] = collided(trajectory)
-    row["time_to_target"] = time_to_target(trajectory, dt)
-    row["path_length"] = path_length(trajectory, dt)
-    row.update(intervention(trajectory, dt, intervention_threshold))
-    row["full_authority_fraction"] = full_authority_fraction(trajectory)
-    row["hunting"] = hunting(trajectory)
-    row.update(chattering(trajectory, dt))
-    row.update(convergence(trajectory, dt, ctrl.k_a1, ctrl.alpha, ctrl.eps, convergence_tolerance))
-    row.update(fallback_counts(trajectory))
-    return {key: row[key] for key in BENCHMARK_METRICS}
+    """Every metric of :data:`METRICS` for one episode run with ``config``, in table order.
+
+    ``filter_durations`` are the filter's measured per-step wall times (s); without them the
+    timing metrics are NaN.
+    """
+    view = EpisodeView(trajectory, config, filter_durations)
+    return {name: metric.compute(view) for name, metric in METRICS.items()}
 
 
 def format_table(rows: list[dict[str, Any]], columns: list[str] | None = None) -> str:

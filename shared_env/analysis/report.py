@@ -1,7 +1,8 @@
 """Summaries of benchmark rows: mean with a 95% confidence interval and the worst case.
 
-Rows are grouped by filter, operator, scenario and the sweep's axes. For each metric of
-:data:`SUMMARY_METRICS` a group gets its mean, a 95% confidence interval and its worst episode:
+Rows are grouped by filter, operator, scenario, the configuration variant and the sweep's axes.
+For each metric of the registry :data:`shared_env.analysis.metrics.METRICS` a group gets its
+mean, a 95% confidence interval and its worst episode:
 
 * rates of yes/no outcomes (collision, success): the Wilson score interval
   ``(p + z^2/2n +- z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)``, z = 1.959964;
@@ -9,9 +10,12 @@ Rows are grouped by filter, operator, scenario and the sweep's axes. For each me
   standard deviation; no interval for n = 1); NaN values (e.g. time to target without success)
   are left out and the count used is reported.
 
-"Worst" is the maximum for metrics where more is worse and the minimum for R_m and the
-clearance. Files (written atomically): ``episodes.parquet``, ``episodes.csv``, ``summary.csv``,
-``summary.md`` and ``summary.png``.
+"Worst" is the minimum for metrics where higher is better (R_m, the clearance, success) and the
+maximum for the others (each metric declares its direction). The trade-off figure
+(:func:`tradeoff_figure`) puts each filter's safety (worst clearance, collision rate) against the
+authority it leaves the operator (intervention rate, mean |omega_command - u_h|). Files (written
+atomically): ``episodes.parquet``, ``episodes.csv``, ``summary.csv``, ``summary.md``,
+``summary.png`` and ``tradeoff.png``.
 """
 
 from __future__ import annotations
@@ -24,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from shared_env.analysis.benchmark import CELL_COLUMNS
 from shared_env.analysis.io import atomic_write_bytes, atomic_write_text
+from shared_env.analysis.metrics import CELL_COLUMNS, METRICS, VARIANT_COLUMN, Metric
 
 #: Two-sided 95% normal quantile.
 Z_95 = 1.959963984540054
@@ -62,46 +66,6 @@ _T_975 = (
     2.048407142,
     2.045229642,
     2.042272456,
-)
-
-#: Metrics summarised, each with its direction: "max" (more is worse) or "min" (less is worse),
-#: and whether it is a yes/no outcome.
-SUMMARY_METRICS: dict[str, tuple[str, bool]] = {
-    "collision": ("max", True),
-    "success": ("min", True),
-    "timeout": ("max", True),
-    "R_m": ("min", False),
-    "min_clearance": ("min", False),
-    "time_in_danger": ("max", False),
-    "time_to_target": ("max", False),
-    "path_length": ("max", False),
-    "intervention_rate": ("max", False),
-    "mean_intervention": ("max", False),
-    "integrated_intervention": ("max", False),
-    "mean_k_s": ("max", False),
-    "full_authority_fraction": ("min", False),
-    "hunting": ("max", False),
-    "omega_sign_changes_per_s": ("max", False),
-    "omega_rate_rms": ("max", False),
-    "convergence_bound_violations": ("max", False),
-    "infeasible_steps": ("max", False),
-    "fallback_steps": ("max", False),
-    "filter_time_us": ("max", False),
-}
-
-#: Metrics shown in the Markdown table (the CSV has all of SUMMARY_METRICS).
-TABLE_METRICS = (
-    "collision",
-    "success",
-    "R_m",
-    "min_clearance",
-    "intervention_rate",
-    "mean_k_s",
-    "hunting",
-    "omega_sign_changes_per_s",
-    "convergence_bound_violations",
-    "fallback_steps",
-    "filter_time_us",
 )
 
 
@@ -146,6 +110,33 @@ def mean_interval(values: Sequence[float]) -> tuple[float, float, float, int]:
     return mean, mean - half, mean + half, n
 
 
+def summarize_metric(metric: Metric, values: Sequence[Any]) -> dict[str, Any]:
+    """``<name>_mean``, ``_ci_low``, ``_ci_high``, ``_worst`` and ``_n`` of one metric's values
+    over a group's episodes ({} when no episode has the metric). Yes/no metrics give a rate
+    with its Wilson interval; the others a mean with its Student-t interval, NaN left out."""
+    if all(v is None for v in values):
+        return {}
+    if metric.binary:
+        flags = [bool(v) for v in values]
+        mean = sum(flags) / len(flags)
+        low, high = wilson_interval(sum(flags), len(flags))
+        n = len(flags)
+        worst = metric.worst([float(f) for f in flags])
+    else:
+        numbers = [math.nan if v is None else float(v) for v in values]
+        mean, low, high, n = mean_interval(numbers)
+        finite = [v for v in numbers if math.isfinite(v)]
+        worst = metric.worst(finite) if finite else math.nan
+    name = metric.name
+    return {
+        f"{name}_mean": mean,
+        f"{name}_ci_low": low,
+        f"{name}_ci_high": high,
+        f"{name}_worst": worst,
+        f"{name}_n": n,
+    }
+
+
 def summarize(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> list[dict[str, Any]]:
     """One summary row per (filter, operator, scenario, axes) group, in first-seen order.
 
@@ -160,28 +151,8 @@ def summarize(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> list[di
         summary: dict[str, Any] = dict(zip(keys, group_key, strict=True))
         summary["episodes"] = len(members)
         summary["guarantees_hold"] = all(bool(m.get("guarantees_hold")) for m in members)
-        for metric, (direction, binary) in SUMMARY_METRICS.items():
-            values = [m.get(metric) for m in members]
-            if all(v is None for v in values):
-                continue
-            if binary:
-                flags = [bool(v) for v in values]
-                mean = sum(flags) / len(flags)
-                low, high = wilson_interval(sum(flags), len(flags))
-                n = len(flags)
-                worst = float(max(flags) if direction == "max" else min(flags))
-            else:
-                numbers = [math.nan if v is None else float(v) for v in values]
-                mean, low, high, n = mean_interval(numbers)
-                finite = [v for v in numbers if math.isfinite(v)]
-                worst = math.nan
-                if finite:
-                    worst = max(finite) if direction == "max" else min(finite)
-            summary[f"{metric}_mean"] = mean
-            summary[f"{metric}_ci_low"] = low
-            summary[f"{metric}_ci_high"] = high
-            summary[f"{metric}_worst"] = worst
-            summary[f"{metric}_n"] = n
+        for metric in METRICS.values():
+            summary.update(summarize_metric(metric, [m.get(metric.name) for m in members]))
         out.append(summary)
     return out
 
@@ -194,13 +165,14 @@ def _number(value: float) -> str:
 
 def markdown_table(summary: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> str:
     """The summary as a Markdown table: "mean [95% CI] (worst)" per metric."""
-    head = [*CELL_COLUMNS, *axes, "n", "guarantees", *TABLE_METRICS]
+    table = [name for name, metric in METRICS.items() if metric.in_table]
+    head = [*CELL_COLUMNS, *axes, "n", "guarantees", *table]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in summary:
         cells = [str(row[k]) for k in (*CELL_COLUMNS, *axes)]
         cells.append(str(row["episodes"]))
         cells.append("yes" if row["guarantees_hold"] else "no")
-        for metric in TABLE_METRICS:
+        for metric in table:
             if f"{metric}_mean" not in row:
                 cells.append("-")
                 continue
@@ -260,10 +232,153 @@ def summary_figure(summary: Sequence[Mapping[str, Any]], axes: Sequence[str]) ->
     return buffer.getvalue()
 
 
+#: The trade-off figure's measures: (column, label) of safety and of operator authority.
+TRADEOFF_SAFETY = (
+    ("min_clearance", "worst clearance (m): least d - r_o of any episode"),
+    ("collision", "collision rate (95% Wilson CI)"),
+)
+TRADEOFF_AUTHORITY = (
+    ("intervention_rate", "intervention rate: share of steps with |omega - u_h| > 0.05"),
+    ("mean_abs_intervention", "mean |omega_command - u_h| (rad/s)"),
+)
+
+
+def tradeoff_points(
+    rows: Sequence[Mapping[str, Any]], by: Sequence[str] = ("filter",)
+) -> list[dict[str, Any]]:
+    """Safety against operator authority per group of rows (by default one per filter, all its
+    episodes pooled), in first-seen order.
+
+    Each point: ``episodes``; ``collision_rate`` with its Wilson interval (``collision_low``,
+    ``collision_high``); ``worst_clearance``, the least ``min_clearance`` of any episode; and the
+    means of ``intervention_rate`` and ``mean_abs_intervention`` over the episodes.
+    """
+    groups: dict[tuple, list[Mapping[str, Any]]] = {}
+    for row in rows:
+        groups.setdefault(tuple(row[k] for k in by), []).append(row)
+    points = []
+    for key, members in groups.items():
+        collisions = sum(bool(m["collision"]) for m in members)
+        low, high = wilson_interval(collisions, len(members))
+        clearances = [float(m["min_clearance"]) for m in members]
+        finite = [c for c in clearances if math.isfinite(c)]
+        point: dict[str, Any] = dict(zip(by, key, strict=True))
+        point.update(
+            episodes=len(members),
+            collision_rate=collisions / len(members),
+            collision_low=low,
+            collision_high=high,
+            worst_clearance=min(finite) if finite else math.nan,
+        )
+        for column, _ in TRADEOFF_AUTHORITY:
+            point[column] = mean_interval([m.get(column) for m in members])[0]
+        points.append(point)
+    return points
+
+
+def tradeoff_figure(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> bytes:
+    """PNG: safety against operator authority, one labelled point per filter.
+
+    Left column: worst clearance against intervention rate; right column: collision rate
+    against mean |omega_command - u_h|. Up and left is better: safe and leaving the operator in
+    charge. The first row pools every episode of a filter; when the sweep has configuration
+    variants, one row per variant follows.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+
+    filters = list(dict.fromkeys(row["filter"] for row in rows))
+    colours = matplotlib.colormaps["tab10"]
+    markers = "osD^vP*Xph<>"
+    panels: list[tuple[str, list[dict[str, Any]]]] = [("all episodes", tradeoff_points(rows))]
+    if VARIANT_COLUMN in axes:
+        for variant in dict.fromkeys(row[VARIANT_COLUMN] for row in rows):
+            members = [row for row in rows if row[VARIANT_COLUMN] == variant]
+            panels.append((f"variant {variant}", tradeoff_points(members)))
+    operators = ", ".join(dict.fromkeys(str(row["operator"]) for row in rows))
+    figure = Figure(figsize=(12, 3.6 * len(panels) + 0.6), layout="constrained")
+    grid = figure.subplots(len(panels), 2, squeeze=False)
+    for (title, points), (left, right) in zip(panels, grid, strict=True):
+        left.set_yscale("symlog", linthresh=0.01)
+        left.set_xlim(-0.05, 1.05)
+        right.set_xlim(-0.05, max([2.0, *(p["mean_abs_intervention"] for p in points)]) * 1.08)
+        right.set_ylim(-0.05, 1.05)
+        clearances = [p["worst_clearance"] for p in points if math.isfinite(p["worst_clearance"])]
+        low = min([-0.01, *clearances])
+        high = max([0.01, *clearances])
+        left.set_ylim(low * 1.6, high * 1.6)
+        for axis, x_key, y_key in (
+            (left, "intervention_rate", "worst_clearance"),
+            (right, "mean_abs_intervention", "collision_rate"),
+        ):
+            placed: list[tuple[float, float]] = []
+            to_axes = axis.transScale + axis.transLimits
+            order = sorted(points, key=lambda p: to_axes.transform((p[x_key], p[y_key]))[1])
+            for point in order:
+                k = filters.index(point["filter"])
+                colour = colours(k % 10)
+                x, y = point[x_key], point[y_key]
+                axis.plot([x], [y], linestyle="none", color=colour, ms=7, marker=markers[k % 12])
+                fx, fy = to_axes.transform((x, y))
+                label_x, label_y = fx + 0.02, fy - 0.01
+                while any(
+                    abs(label_y - py) < 0.05 and abs(label_x - px) < 0.3 for px, py in placed
+                ):
+                    label_y += 0.05
+                placed.append((label_x, label_y))
+                moved = label_y > fy + 0.02
+                axis.annotate(
+                    point["filter"],
+                    (x, y),
+                    xytext=(label_x, label_y),
+                    textcoords="axes fraction",
+                    fontsize=7,
+                    color=colour,
+                    va="center",
+                    arrowprops={"arrowstyle": "-", "color": colour, "lw": 0.5} if moved else None,
+                )
+        for point in points:
+            k = filters.index(point["filter"])
+            rate = point["collision_rate"]
+            right.errorbar(
+                [point["mean_abs_intervention"]],
+                [rate],
+                yerr=[[rate - point["collision_low"]], [point["collision_high"] - rate]],
+                color=colours(k % 10),
+                capsize=2,
+                alpha=0.5,
+            )
+        left.axhline(0.0, color="k", linewidth=0.8, linestyle="--")
+        left.text(
+            0.99, 0.02, "below 0: a collision", transform=left.transAxes, fontsize=7, ha="right"
+        )
+        left.set_xlabel(TRADEOFF_AUTHORITY[0][1], fontsize=8)
+        left.set_ylabel(
+            TRADEOFF_SAFETY[0][1] + "\n(symmetric log scale, linear within 1 cm)", fontsize=8
+        )
+        right.set_xlabel(TRADEOFF_AUTHORITY[1][1], fontsize=8)
+        right.set_ylabel(TRADEOFF_SAFETY[1][1], fontsize=8)
+        for axis in (left, right):
+            axis.set_title(title, fontsize=9)
+            axis.grid(alpha=0.3)
+    figure.suptitle(
+        f"Safety against operator authority (one point per filter; operators pooled: {operators})",
+        fontsize=9,
+    )
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=110)
+    return buffer.getvalue()
+
+
 def write_report(
     rows: Sequence[Mapping[str, Any]], axes: Sequence[str], out: str | Path
 ) -> dict[str, Path]:
-    """Write the episode tables, the summary (CSV, Markdown) and the figure into ``out``."""
+    """Write the episode tables, the summary (CSV, Markdown) and the figures into ``out``.
+
+    ``axes`` are the columns beyond filter, operator and scenario that group the rows (the
+    variant and the sweep's axes)."""
     import pandas as pd
 
     out = Path(out)
@@ -280,4 +395,5 @@ def write_report(
     )
     files["summary_md"] = atomic_write_text(out / "summary.md", markdown_table(summary, axes))
     files["summary_png"] = atomic_write_bytes(out / "summary.png", summary_figure(summary, axes))
+    files["tradeoff_png"] = atomic_write_bytes(out / "tradeoff.png", tradeoff_figure(rows, axes))
     return files
