@@ -15,15 +15,20 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from agents import Delayed, GoalSeeking
 from scripts.benchmark import build_sweep, operator_factory, parse_args
 from shared_env.analysis.benchmark import (
     PRESETS,
+    CellFileWarning,
     Sweep,
     deterministic_columns,
     guarantees_hold,
     parse_scenario,
+    read_cell,
+    run_cell,
     run_sweep,
 )
+from shared_env.analysis.metrics import METRICS, Metric, episode_metrics
 from shared_env.analysis.report import (
     Z_95,
     mean_interval,
@@ -31,7 +36,9 @@ from shared_env.analysis.report import (
     t_critical,
     wilson_interval,
 )
+from shared_env.analysis.rollout import run_episode
 from shared_env.config import EnvConfig
+from shared_env.env import SharedControlEnv
 from shared_env.model.theory import minimum_k_a1
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -256,3 +263,246 @@ def test_guarantees_hold_only_for_the_paper_filter_meeting_every_condition():
     assert not guarantees_hold("harmonic", above.replace({"robot.omega_max": 5.0}), room)
     for other in ("harmonic-no-robust", "traded", "cbf", "none"):
         assert not guarantees_hold(other, above, room)
+
+
+# --- operators built for the cell -------------------------------------------------------------
+def test_a_delayed_operator_in_a_benchmark_cell_delays_by_the_cells_dt():
+    """tau = 0.2 s is 2 steps at dt = 0.1 s (4 at the default 0.05 s): the cell's rows are those
+    of the operator built for dt = 0.1."""
+    sweep = Sweep.build(
+        filters=("none",),
+        operators=("delayed",),
+        scenarios=("paper-room",),
+        seeds=(3,),
+        axes={"dt": (0.1,)},
+        base={"max_steps": 80},
+    )
+    (cell,) = sweep.cells()
+    config = cell.config()
+    operator = operator_factory(cell.operator, config)
+    assert operator.dt == 0.1 and operator.delay_steps == 2
+    (row,) = run_cell(cell, operator_factory)
+
+    def metrics_with(delayed):
+        env = SharedControlEnv(scenario="paper-room", filter="none", config=config)
+        values = episode_metrics(run_episode(env, delayed, seed=3), config)
+        return {k: v for k, v in values.items() if not METRICS[k].timing}
+
+    right = metrics_with(Delayed(GoalSeeking(), tau=0.2, dt=0.1))
+    wrong = metrics_with(Delayed(GoalSeeking(), tau=0.2, dt=0.05))
+    measured = {k: row[k] for k in right}
+    assert json.dumps(measured, sort_keys=True) == json.dumps(right, sort_keys=True)
+    assert json.dumps(measured, sort_keys=True) != json.dumps(wrong, sort_keys=True)
+
+
+# --- the metric set is part of the cell key -----------------------------------------------------
+ONE_CELL = Sweep.build(
+    filters=("harmonic",),
+    operators=("worst-case",),
+    scenarios=("paper-room",),
+    seeds=(0, 1),
+    base={"max_steps": 120},
+)
+
+
+def test_a_cell_computed_with_another_metric_set_is_never_reused(tmp_path, monkeypatch):
+    first = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False)
+    assert len(first.ran) == 1
+    again = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False)
+    assert again.reused == first.ran and not again.ran
+    extra = Metric("steps_squared", "lower", False, "", "steps^2", lambda view: len(view) ** 2)
+    monkeypatch.setitem(METRICS, extra.name, extra)
+    added = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False)
+    assert not added.reused and len(added.ran) == 1 and added.ran != first.ran
+    assert all(row["steps_squared"] == row["steps"] ** 2 for row in added.rows)
+    old = METRICS["hunting"]
+    monkeypatch.setitem(
+        METRICS,
+        "hunting",
+        Metric(old.name, old.better, old.binary, old.unit, old.description, old.compute, 2),
+    )
+    bumped = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False)
+    assert not bumped.reused and bumped.ran not in (first.ran, added.ran)
+
+
+# --- damaged cell files are run again -----------------------------------------------------------
+def _rows_dropped(payload):
+    payload["rows"] = payload["rows"][:1]
+
+
+def _rows_dropped_count_fixed(payload):
+    payload["rows"] = payload["rows"][:1]
+    payload["expected_rows"] = 1
+
+
+def _row_duplicated(payload):
+    payload["rows"] = [payload["rows"][0], payload["rows"][0]]
+
+
+def _value_changed(payload):
+    payload["rows"][1]["min_clearance"] = 1.0
+
+
+def _metric_missing(payload):
+    for row in payload["rows"]:
+        del row["hunting"]
+
+
+CORRUPTIONS = {
+    "rows empty": lambda p: p.update(rows=[]),
+    "rows dropped": _rows_dropped,
+    "rows dropped, count edited": _rows_dropped_count_fixed,
+    "row duplicated": _row_duplicated,
+    "rows a number": lambda p: p.update(rows=5),
+    "value changed": _value_changed,
+    "metric missing": _metric_missing,
+    "checksum missing": lambda p: p.pop("checksum"),
+    "another cell's key": lambda p: p.update(cell="0123456789abcdef"),
+}
+
+
+@pytest.mark.parametrize("damage", [*CORRUPTIONS, "a JSON list", "truncated"])
+def test_a_damaged_cell_file_is_recomputed_with_a_warning(tmp_path, damage):
+    first = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False)
+    (key,) = first.ran
+    path = tmp_path / "cells" / f"{key}.json"
+    text = path.read_text()
+    if damage == "a JSON list":
+        path.write_text(json.dumps(json.loads(text)["rows"]))
+    elif damage == "truncated":
+        path.write_text(text[: len(text) // 2])
+    else:
+        payload = json.loads(text)
+        CORRUPTIONS[damage](payload)
+        path.write_text(json.dumps(payload))
+    with pytest.warns(CellFileWarning, match=key):
+        second = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False)
+    assert second.ran == [key] and second.invalid == [key] and not second.reused
+    assert len(second.rows) == 2 and same_rows(first.rows, second.rows)
+    (cell,) = ONE_CELL.cells()
+    assert same_rows(read_cell(path, cell), first.rows)  # rewritten whole, no warning
+
+
+def test_a_valid_cell_file_carries_its_row_count_and_checksum(tmp_path):
+    first = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False)
+    payload = json.loads((tmp_path / "cells" / f"{first.ran[0]}.json").read_text())
+    assert payload["expected_rows"] == 2 and payload["seeds"] == [0, 1]
+    assert len(payload["checksum"]) == 64
+
+
+# --- pool workers end with the sweep ----------------------------------------------------------
+def _process_table() -> dict[int, tuple[int, str, str]]:
+    """pid -> (parent pid, state, start time) of every process (psutil, else Linux /proc)."""
+    try:
+        import psutil
+    except ImportError:
+        psutil = None
+    table: dict[int, tuple[int, str, str]] = {}
+    if psutil is not None:
+        for process in psutil.process_iter(["ppid", "status", "create_time"]):
+            info = process.info
+            state = "Z" if info["status"] == psutil.STATUS_ZOMBIE else "R"
+            table[process.pid] = (info["ppid"], state, str(info["create_time"]))
+        return table
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            fields = Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        table[int(entry)] = (int(fields[1]), fields[0], fields[19])
+    return table
+
+
+def _descendants(pid: int) -> dict[int, str]:
+    """pid -> start time of every living descendant of ``pid``."""
+    table = _process_table()
+    children: dict[int, list[int]] = {}
+    for child, (parent, _, _) in table.items():
+        children.setdefault(parent, []).append(child)
+    found, stack = {}, [pid]
+    while stack:
+        for child in children.get(stack.pop(), []):
+            if table[child][1] != "Z":
+                found[child] = table[child][2]
+                stack.append(child)
+    return found
+
+
+def _survivors(processes: dict[int, str], within_s: float) -> dict[int, str]:
+    """The processes (pid -> start time) still alive after up to ``within_s`` seconds."""
+    deadline = time.monotonic() + within_s
+    while True:
+        table = _process_table()
+        alive = {
+            pid: start
+            for pid, start in processes.items()
+            if pid in table and table[pid][1] != "Z" and table[pid][2] == start
+        }
+        if not alive or time.monotonic() > deadline:
+            return alive
+        time.sleep(0.1)
+
+
+def _start_pooled_benchmark(out: Path) -> subprocess.Popen:
+    """scripts/benchmark.py with two workers on a sweep long enough to be interrupted, once both
+    workers run (at least two cells finished and three children: two workers, the tracker)."""
+    command = [
+        sys.executable,
+        str(ROOT / "scripts" / "benchmark.py"),
+        "--preset", "smoke",
+        "--filters", "harmonic",
+        "--operators", "worst-case",
+        "--axis", "k_a1=" + ",".join(str(1.0 + 0.25 * k) for k in range(40)),
+        "--seeds", "1",
+        "--workers", "2",
+        "--no-progress",
+        "--out", str(out),
+    ]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    process = subprocess.Popen(
+        command,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        assert process.poll() is None, "the sweep ended before it could be interrupted"
+        if len(list((out / "cells").glob("*.json"))) >= 2 and len(_descendants(process.pid)) >= 3:
+            return process
+        time.sleep(0.05)
+    process.kill()
+    raise AssertionError("the pool workers did not start within 120 s")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads Linux process tables")
+def test_kill_9_of_a_pooled_benchmark_leaves_no_process_behind(tmp_path):
+    process = _start_pooled_benchmark(tmp_path / "run")
+    children = _descendants(process.pid)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    survivors = _survivors(children, within_s=5.0)
+    for pid in survivors:
+        os.kill(pid, signal.SIGKILL)
+    assert not survivors, f"processes outlived the killed benchmark: {sorted(survivors)}"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads Linux process tables")
+def test_ctrl_c_of_a_pooled_benchmark_stops_it_and_its_workers(tmp_path):
+    process = _start_pooled_benchmark(tmp_path / "run")
+    children = _descendants(process.pid)
+    os.killpg(process.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole group
+    try:
+        code = process.wait(timeout=15)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    survivors = _survivors(children, within_s=5.0)
+    for pid in survivors:
+        os.kill(pid, signal.SIGKILL)
+    assert code == 130
+    assert not survivors, f"processes outlived the interrupted benchmark: {sorted(survivors)}"
+    assert not list((tmp_path / "run" / "cells").glob("*.tmp"))

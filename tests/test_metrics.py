@@ -10,8 +10,10 @@ import pytest
 from agents import make_operator
 from shared_env import SharedControlEnv
 from shared_env.analysis.metrics import (
-    BENCHMARK_METRICS,
     CORE_METRICS,
+    METRICS,
+    EpisodeView,
+    Metric,
     chattering,
     collided,
     convergence,
@@ -22,8 +24,11 @@ from shared_env.analysis.metrics import (
     full_authority_fraction,
     hunting,
     intervention,
+    metric_set_signature,
     path_length,
+    register_metric,
     time_to_target,
+    timing_metrics,
 )
 from shared_env.analysis.rollout import Trajectory, run_episode
 from shared_env.config import EnvConfig
@@ -134,8 +139,8 @@ def test_intervention_rate_mean_and_integral():
     # gaps 0, 0.1, 0, 2 -> above 0.05: two of four
     result = intervention(trajectory, DT, threshold=0.05)
     assert result["intervention_rate"] == 0.5
-    assert result["mean_intervention"] == pytest.approx(2.1 / 4)
-    assert result["integrated_intervention"] == pytest.approx(2.1 * DT)
+    assert result["mean_abs_intervention"] == pytest.approx(2.1 / 4)
+    assert result["integrated_abs_intervention"] == pytest.approx(2.1 * DT)
     assert intervention(trajectory, DT, threshold=0.5)["intervention_rate"] == 0.25
     with pytest.raises(ValueError, match="threshold"):
         intervention(trajectory, DT, threshold=-1.0)
@@ -210,9 +215,97 @@ def test_episode_metrics_on_a_real_episode():
     env = SharedControlEnv(scenario="paper-room", config=config)
     trajectory = run_episode(env, make_operator("worst-case"), seed=2)
     row = episode_metrics(trajectory, config)
-    assert tuple(row) == BENCHMARK_METRICS
+    assert tuple(row) == tuple(METRICS)
+    assert math.isnan(row["filter_time_us"])  # no measured durations given
     assert set(CORE_METRICS) <= set(row)
     assert row["collision"] == bool(trajectory.last_info["collision"])
     # constant speed on exact arcs: the path is v * t
     assert row["path_length"] == pytest.approx(config.robot.v * config.dt * len(trajectory))
     assert row["hunting"] >= 1 and row["convergence_events"] >= 1
+
+
+# --- the registry -------------------------------------------------------------------------------
+def test_every_metric_is_declared_once_with_a_direction_kind_and_description():
+    assert len(METRICS) == len(set(METRICS))
+    for name, metric in METRICS.items():
+        assert metric.name == name
+        assert metric.better in ("higher", "lower")
+        assert isinstance(metric.binary, bool) and metric.description
+    assert METRICS["min_clearance"].better == "higher" and METRICS["collision"].binary
+    assert METRICS["mean_abs_intervention"].unit == "rad/s"
+    assert "mean_intervention" not in METRICS  # the name says |.|, not a square
+    assert timing_metrics() == ("filter_time_us",)
+
+
+def test_registry_values_match_the_metric_functions_on_a_hand_made_episode():
+    columns = {
+        "omega_command": [0.0, 1.0, 0.5, -1.0],
+        "u_h": [0.0, 0.9, 0.5, 1.0],
+        "omega": [0.0, 1.0, 0.5, -1.0],
+        "k_s": [0.0, 0.5, 1.0, 0.0],
+        "zone": ["safe", "danger", "danger", "safe"],
+        "step_clearance": [0.3, 0.2, -0.01, 0.1],
+    }
+    trajectory = trajectory_of(columns)
+    config = EnvConfig.from_mapping({"dt": DT})
+    row = episode_metrics(trajectory, config, filter_durations=[1e-6, 3e-6])
+    assert row["mean_abs_intervention"] == intervention(trajectory, DT)["mean_abs_intervention"]
+    assert row["collision"] is True and row["hunting"] == 1
+    assert row["filter_time_us"] == pytest.approx(2.0)
+    assert row["omega_rate_rms"] == chattering(trajectory, DT)["omega_rate_rms"]
+
+
+def test_episode_view_reads_each_column_once():
+    trajectory = trajectory_of({"k_s": [0.0, 1.0]})
+    reads = []
+    original = trajectory.column
+
+    def counting(key):
+        reads.append(key)
+        return original(key)
+
+    trajectory.column = counting
+    episode_metrics(trajectory, EnvConfig())
+    assert len(reads) == len(set(reads))
+    view = EpisodeView(trajectory, EnvConfig())
+    assert len(view) == 2 and view.start == trajectory.start
+
+
+def test_the_metric_set_signature_names_every_metric_and_version(monkeypatch):
+    signature = metric_set_signature()
+    assert [name for name, _ in signature["metrics"]] == list(METRICS)
+    changed = dict(METRICS)
+    old = changed["hunting"]
+    changed["hunting"] = Metric(
+        old.name, old.better, old.binary, old.unit, old.description, old.compute, version=2
+    )
+    assert metric_set_signature(changed) != signature
+    monkeypatch.setattr("shared_env.analysis.metrics.METRICS", dict(METRICS))
+    register_metric(Metric("always_one", "higher", False, "", "a constant", lambda view: 1.0))
+    from shared_env.analysis import metrics
+
+    assert "always_one" in metrics.METRICS and metric_set_signature() != signature
+    with pytest.raises(ValueError, match="always_one"):
+        register_metric(Metric("always_one", "higher", False, "", "again", lambda view: 1.0))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"name": "no spaces"}, "name="),
+        ({"better": "max"}, "better="),
+        ({"version": 0}, "version="),
+    ],
+)
+def test_bad_metric_declarations_raise(kwargs, message):
+    spec = {
+        "name": "ok",
+        "better": "lower",
+        "binary": False,
+        "unit": "",
+        "description": "d",
+        "compute": len,
+        **kwargs,
+    }
+    with pytest.raises(ValueError, match=message):
+        Metric(**spec)

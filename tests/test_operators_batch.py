@@ -8,8 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import agents
-from agents import OPERATORS, JoystickShaping, Noisy, make_operator
+from agents import OPERATORS, JoystickShaping, Noisy, make_operator, parse_operator_spec
 from agents.base import BaseOperator
+from shared_env.config import EnvConfig
 from shared_env.env import SharedControlEnv
 from shared_env.vector import SharedControlVectorEnv
 
@@ -174,3 +175,72 @@ def test_noisy_actions_stay_in_range(eps, seed):
     obs[:, 6] = np.linspace(-3, 3, 8)
     actions = op.act(obs, {"t": np.zeros(8)})
     assert np.all(np.abs(actions) <= 1)
+
+
+# --- built for the env's configuration ------------------------------------------------------
+def _settings_seen(operator, found=None) -> list[tuple[str, str, float]]:
+    """(operator class, attribute, value) of every dt and u_h_max held by an operator and the
+    operators it wraps."""
+    found = [] if found is None else found
+    for attribute in ("dt", "u_h_max"):
+        if hasattr(operator, attribute):
+            found.append((type(operator).__name__, attribute, getattr(operator, attribute)))
+    for child in ("inner", "approach"):
+        if hasattr(operator, child):
+            _settings_seen(getattr(operator, child), found)
+    return found
+
+
+@pytest.mark.filterwarnings("ignore::agents.TremorAliasingWarning")
+@pytest.mark.parametrize("name", sorted(n for n in OPERATORS if not n.startswith("ppo-")))
+def test_every_operator_takes_dt_and_u_h_from_the_env_configuration(name):
+    config = EnvConfig.from_mapping({"dt": 0.1, "U_h": 3.0})
+    operator = make_operator(name, config=config, **NEEDS_ARGUMENTS.get(name, {}))
+    for owner, attribute, value in _settings_seen(operator):
+        expected = 0.1 if attribute == "dt" else 3.0
+        assert value == expected, f"{name}: {owner}.{attribute} = {value}, not {expected}"
+    mapping = make_operator(name, config={"dt": 0.1, "U_h": 3.0}, **NEEDS_ARGUMENTS.get(name, {}))
+    assert _settings_seen(mapping) == _settings_seen(operator)
+
+
+def test_wrapped_and_approach_operators_get_the_configuration_too():
+    config = {"dt": 0.1, "U_h": 3.0}
+    delayed = make_operator("delayed", config=config, inner="crossover", tau=0.3)
+    assert delayed.delay_steps == 3 and delayed.inner.delay_steps == 2  # 0.3 s, 0.2 s at 0.1 s
+    assert delayed.inner.u_h_max == 3.0
+    turn = make_operator("persistent-turn", config=config, approach="goal-seeking")
+    assert turn.approach.u_h_max == 3.0
+
+
+def test_explicit_env_settings_are_a_shorthand_and_must_agree_with_a_config():
+    op = make_operator("crossover", u_h_max=3.0, dt=0.1)
+    assert (op.u_h_max, op.dt) == (3.0, 0.1)
+    same = make_operator("crossover", config={"dt": 0.1}, dt=0.1)
+    assert same.dt == 0.1
+    with pytest.raises(ValueError, match="dt=0.05 is invalid"):
+        make_operator("crossover", config={"dt": 0.1}, dt=0.05)
+    with pytest.raises(ValueError, match="config="):
+        make_operator("idle", config=[1, 2])
+
+
+def test_operator_specs_carry_keyword_arguments():
+    assert parse_operator_spec("idle") == ("idle", {})
+    assert parse_operator_spec("delayed(inner=worst-case, tau=0.3)") == (
+        "delayed",
+        {"inner": "worst-case", "tau": 0.3},
+    )
+    nested = make_operator(
+        "noisy(inner=delayed(inner=crossover, tau=0.4), eps=0.5)", config={"dt": 0.2}
+    )
+    assert nested.eps == 0.5 and nested.inner.delay_steps == 2 and nested.inner.inner.dt == 0.2
+    for bad in (
+        "delayed(tau=0.3",
+        "delayed(tau)",
+        "delayed(tau=1, tau=2)",
+        "idle)",
+        "delayed(x=1)y",
+    ):
+        with pytest.raises(ValueError):
+            make_operator(bad)
+    with pytest.raises(ValueError, match="'tau' is given in the spec and as a keyword"):
+        make_operator("delayed(tau=0.3)", tau=0.2)
