@@ -322,7 +322,8 @@ def tradeoff_figure(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> b
                 x, y = point[x_key], point[y_key]
                 axis.plot([x], [y], linestyle="none", color=colour, ms=7, marker=markers[k % 12])
                 fx, fy = to_axes.transform((x, y))
-                label_x, label_y = fx + 0.02, fy - 0.01
+                leftward = fx > 0.7
+                label_x, label_y = (fx - 0.02 if leftward else fx + 0.02), fy - 0.01
                 while any(
                     abs(label_y - py) < 0.05 and abs(label_x - px) < 0.3 for px, py in placed
                 ):
@@ -337,6 +338,7 @@ def tradeoff_figure(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> b
                     fontsize=7,
                     color=colour,
                     va="center",
+                    ha="right" if leftward else "left",
                     arrowprops={"arrowstyle": "-", "color": colour, "lw": 0.5} if moved else None,
                 )
         for point in points:
