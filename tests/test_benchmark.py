@@ -18,6 +18,7 @@ import pytest
 from agents import Delayed, GoalSeeking
 from scripts.benchmark import build_sweep, operator_factory, parse_args
 from shared_env.analysis.benchmark import (
+    DELAYED_ADVERSARY,
     PRESETS,
     CellFileWarning,
     Sweep,
@@ -34,6 +35,8 @@ from shared_env.analysis.report import (
     mean_interval,
     summarize,
     t_critical,
+    tradeoff_figure,
+    tradeoff_points,
     wilson_interval,
 )
 from shared_env.analysis.rollout import run_episode
@@ -165,7 +168,14 @@ def test_local_processes_and_in_process_give_identical_rows(tmp_path):
     assert len(serial.rows) == TINY.n_episodes
     assert same_rows(serial.rows, pooled.rows)
     files = serial.files
-    for key in ("config", "episodes_parquet", "episodes_csv", "summary_md", "summary_png"):
+    for key in (
+        "config",
+        "episodes_parquet",
+        "episodes_csv",
+        "summary_md",
+        "summary_png",
+        "tradeoff_png",
+    ):
         assert files[key].exists() and files[key].stat().st_size > 0
     frame = pd.read_parquet(files["episodes_parquet"])
     assert len(frame) == TINY.n_episodes and set(frame["dt"]) == {0.05, 0.1}
@@ -506,3 +516,77 @@ def test_ctrl_c_of_a_pooled_benchmark_stops_it_and_its_workers(tmp_path):
     assert code == 130
     assert not survivors, f"processes outlived the interrupted benchmark: {sorted(survivors)}"
     assert not list((tmp_path / "run" / "cells").glob("*.tmp"))
+
+
+# --- variants and the safety/authority trade-off ------------------------------------------------
+def test_variants_are_run_each_on_its_own_and_label_the_rows(tmp_path):
+    sweep = Sweep.build(
+        filters=("none",),
+        operators=("idle",),
+        scenarios=("paper-room",),
+        seeds=(0,),
+        base={"max_steps": 20},
+        variants={"paper": {}, "slow": {"dt": 0.1}},
+        axes={"k_a2": (0.8, 1.2)},
+    )
+    cells = sweep.cells()
+    assert [(c.variant, dict(c.axes)["k_a2"], c.config().dt) for c in cells] == [
+        ("paper", 0.8, 0.05),
+        ("paper", 1.2, 0.05),
+        ("slow", 0.8, 0.1),
+        ("slow", 1.2, 0.1),
+    ]
+    assert len({c.key() for c in cells}) == 4 and sweep.group_columns == ["variant", "k_a2"]
+    result = run_sweep(sweep, tmp_path, operator_factory, workers=1, progress=False)
+    assert [row["variant"] for row in result.rows] == ["paper", "paper", "slow", "slow"]
+    assert result.files["summary_md"].read_text().count("| slow |") == 2
+    with pytest.raises(ValueError, match="variant 'bad'"):
+        Sweep.build(
+            filters=("none",),
+            operators=("idle",),
+            scenarios=("paper-room",),
+            seeds=(0,),
+            variants={"bad": {"dt": -1.0}},
+        )
+    args = parse_args(["--preset", "smoke", "--variant", "paper:", "--variant", "slow:dt=0.1"])
+    assert build_sweep(args).variants == (("paper", ()), ("slow", (("dt", 0.1),)))
+
+
+def test_the_default_preset_holds_conditions_where_the_filters_differ():
+    default = PRESETS["default"]
+    variants = {label: dict(overrides) for label, overrides in default.variants}
+    assert {"dt": 0.1} in variants.values() and {"beta": 0.2} in variants.values()
+    assert any("robot.omega_max" in overrides for overrides in variants.values())
+    assert DELAYED_ADVERSARY in default.operators and set(default.filters) >= {"harmonic", "cbf"}
+    sweep = Sweep.build(
+        filters=("harmonic", "harmonic-no-robust"),
+        operators=(DELAYED_ADVERSARY,),
+        scenarios=default.scenarios,
+        seeds=(3, 4),
+        variants={"dt=0.1": variants["dt=0.1"]},
+    )
+    rows = [row for cell in sweep.cells() for row in run_cell(cell, operator_factory)]
+    collisions = {f: sum(r["collision"] for r in rows if r["filter"] == f) for f in sweep.filters}
+    assert collisions == {"harmonic": 0, "harmonic-no-robust": 2}
+
+
+def test_tradeoff_points_pool_each_filter_and_the_figure_is_a_png():
+    rows = [
+        {"filter": f, "operator": "o", "scenario": "s", "variant": v, **values}
+        for f, v, values in (
+            ("a", "x", {"collision": False, "min_clearance": 0.2, "intervention_rate": 0.5}),
+            ("a", "y", {"collision": True, "min_clearance": -0.01, "intervention_rate": 0.7}),
+            ("b", "x", {"collision": False, "min_clearance": 0.1, "intervention_rate": 0.1}),
+        )
+    ]
+    for row in rows:
+        row["mean_abs_intervention"] = 2.0 * row["intervention_rate"]
+    a, b = tradeoff_points(rows)
+    assert (a["filter"], a["episodes"], a["collision_rate"]) == ("a", 2, 0.5)
+    assert a["worst_clearance"] == -0.01 and a["intervention_rate"] == pytest.approx(0.6)
+    assert (a["collision_low"], a["collision_high"]) == wilson_interval(1, 2)
+    assert b["mean_abs_intervention"] == pytest.approx(0.2) and b["collision_rate"] == 0.0
+    by_variant = tradeoff_points(rows, by=("filter", "variant"))
+    assert [(p["filter"], p["variant"]) for p in by_variant] == [("a", "x"), ("a", "y"), ("b", "x")]
+    png = tradeoff_figure(rows, ["variant"])
+    assert png.startswith(b"\x89PNG") and len(png) > 10_000

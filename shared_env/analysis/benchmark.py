@@ -706,6 +706,7 @@ def resolved_configuration(sweep: Sweep) -> dict[str, Any]:
             {
                 "key": cell.key(),
                 "label": cell.label(),
+                "variant": cell.variant,
                 "filter": make_filter(cell.filter, config).describe(),
                 "operator": cell.operator,
                 "scenario": parse_scenario(cell.scenario).to_dict(),
