@@ -30,6 +30,7 @@ from agents.human import FajenWarren, Waypoints
 from agents.keyboard import KeyboardRamp, KeySchedule
 from agents.scripted import Crossover, GoalSeeking, Idle, WorstCaseAdversary
 from shared_env.config import EnvConfig
+from shared_env.env import resolve_config
 
 #: Folder of the PPO surrogates shipped with the package (``<name>.zip`` + ``<name>.json``).
 MODELS_DIR = Path(__file__).resolve().parent / "models"
@@ -147,20 +148,6 @@ def _call(factory: Callable[..., Any], config: EnvConfig | None, *args: Any, **k
     return factory(*args, **kwargs)
 
 
-def env_config(config: EnvConfig | Mapping[str, Any] | None = None) -> EnvConfig:
-    """The env configuration an operator is built for: an :class:`EnvConfig`, a mapping of
-    overrides of the defaults (as the env's ``config=`` takes), or None for the defaults."""
-    if config is None:
-        return EnvConfig()
-    if isinstance(config, EnvConfig):
-        return config
-    if isinstance(config, Mapping):
-        return EnvConfig.from_mapping(config)
-    raise ValueError(
-        f"config={config!r} is invalid: give an EnvConfig, a mapping of overrides or None"
-    )
-
-
 def _split_top_level(text: str) -> list[str]:
     """``text`` split at the commas outside parentheses."""
     parts, depth, current = [], 0, []
@@ -245,7 +232,7 @@ def make_operator(
         raise ValueError(f"operator {name!r}: {key!r} is given in the spec and as a keyword")
     kwargs = {**spec_kwargs, **kwargs}
     explicit = {key: kwargs.pop(key) for key in ENV_SETTINGS if key in kwargs}
-    resolved = env_config(config)
+    resolved = resolve_config(config)
     if explicit and config is None:
         resolved = resolved.replace({ENV_SETTING_KEYS[k]: v for k, v in explicit.items()})
     for key, value in explicit.items():
@@ -289,7 +276,6 @@ __all__ = [
     "Waypoints",
     "WorstCaseAdversary",
     "Wrapper",
-    "env_config",
     "make_operator",
     "parse_operator_spec",
 ]

@@ -195,20 +195,25 @@ def test_resume_reuses_finished_cells(tmp_path):
     assert same_rows(first.rows, second.rows)
 
 
-def test_resume_after_a_killed_run(tmp_path):
-    out = tmp_path / "run"
-    command = [
+def _benchmark_command(out: Path, k_a1_values: list[float], workers: int) -> list[str]:
+    """scripts/benchmark.py: harmonic against worst-case, one cell per k_a1 value, one seed."""
+    return [
         sys.executable,
         str(ROOT / "scripts" / "benchmark.py"),
         "--preset", "smoke",
         "--filters", "harmonic",
         "--operators", "worst-case",
-        "--axis", "k_a1=1.0,1.5,2.0,2.5,3.0,3.5,4.0,4.5",
+        "--axis", "k_a1=" + ",".join(str(v) for v in k_a1_values),
         "--seeds", "1",
-        "--workers", "1",
+        "--workers", str(workers),
         "--no-progress",
         "--out", str(out),
     ]  # fmt: skip
+
+
+def test_resume_after_a_killed_run(tmp_path):
+    out = tmp_path / "run"
+    command = _benchmark_command(out, [1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5], workers=1)
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     process = subprocess.Popen(
         command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
@@ -458,18 +463,7 @@ def _survivors(processes: dict[int, str], within_s: float) -> dict[int, str]:
 def _start_pooled_benchmark(out: Path) -> subprocess.Popen:
     """scripts/benchmark.py with two workers on a sweep long enough to be interrupted, once both
     workers run (at least two cells finished and three children: two workers, the tracker)."""
-    command = [
-        sys.executable,
-        str(ROOT / "scripts" / "benchmark.py"),
-        "--preset", "smoke",
-        "--filters", "harmonic",
-        "--operators", "worst-case",
-        "--axis", "k_a1=" + ",".join(str(1.0 + 0.25 * k) for k in range(40)),
-        "--seeds", "1",
-        "--workers", "2",
-        "--no-progress",
-        "--out", str(out),
-    ]  # fmt: skip
+    command = _benchmark_command(out, [1.0 + 0.25 * k for k in range(40)], workers=2)
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     process = subprocess.Popen(
         command,
