@@ -321,13 +321,13 @@ ONE_CELL = Sweep.build(
 
 
 def test_a_cell_computed_with_another_metric_set_is_never_reused(tmp_path, monkeypatch):
-    first = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False)
+    first = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False, report=False)
     assert len(first.ran) == 1
-    again = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False)
+    again = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False, report=False)
     assert again.reused == first.ran and not again.ran
     extra = Metric("steps_squared", "lower", False, "", "steps^2", lambda view: len(view) ** 2)
     monkeypatch.setitem(METRICS, extra.name, extra)
-    added = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False)
+    added = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False, report=False)
     assert not added.reused and len(added.ran) == 1 and added.ran != first.ran
     assert all(row["steps_squared"] == row["steps"] ** 2 for row in added.rows)
     old = METRICS["hunting"]
@@ -336,7 +336,9 @@ def test_a_cell_computed_with_another_metric_set_is_never_reused(tmp_path, monke
         "hunting",
         Metric(old.name, old.better, old.binary, old.unit, old.description, old.compute, 2),
     )
-    bumped = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False)
+    bumped = run_sweep(
+        ONE_CELL, tmp_path, operator_factory, workers=1, progress=False, report=False
+    )
     assert not bumped.reused and bumped.ran not in (first.ran, added.ran)
 
 
@@ -378,7 +380,7 @@ CORRUPTIONS = {
 
 @pytest.mark.parametrize("damage", [*CORRUPTIONS, "a JSON list", "truncated"])
 def test_a_damaged_cell_file_is_recomputed_with_a_warning(tmp_path, damage):
-    first = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False)
+    first = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False, report=False)
     (key,) = first.ran
     path = tmp_path / "cells" / f"{key}.json"
     text = path.read_text()
@@ -391,7 +393,9 @@ def test_a_damaged_cell_file_is_recomputed_with_a_warning(tmp_path, damage):
         CORRUPTIONS[damage](payload)
         path.write_text(json.dumps(payload))
     with pytest.warns(CellFileWarning, match=key):
-        second = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False)
+        second = run_sweep(
+            ONE_CELL, tmp_path, operator_factory, workers=1, progress=False, report=False
+        )
     assert second.ran == [key] and second.invalid == [key] and not second.reused
     assert len(second.rows) == 2 and same_rows(first.rows, second.rows)
     (cell,) = ONE_CELL.cells()
@@ -399,7 +403,7 @@ def test_a_damaged_cell_file_is_recomputed_with_a_warning(tmp_path, damage):
 
 
 def test_a_valid_cell_file_carries_its_row_count_and_checksum(tmp_path):
-    first = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False)
+    first = run_sweep(ONE_CELL, tmp_path, operator_factory, workers=1, progress=False, report=False)
     payload = json.loads((tmp_path / "cells" / f"{first.ran[0]}.json").read_text())
     assert payload["expected_rows"] == 2 and payload["seeds"] == [0, 1]
     assert len(payload["checksum"]) == 64
@@ -584,3 +588,10 @@ def test_tradeoff_points_pool_each_filter_and_the_figure_is_a_png():
     assert [(p["filter"], p["variant"]) for p in by_variant] == [("a", "x"), ("a", "y"), ("b", "x")]
     png = tradeoff_figure(rows, ["variant"])
     assert png.startswith(b"\x89PNG") and len(png) > 10_000
+
+
+def test_a_metric_registered_only_in_this_process_is_refused_by_pool_workers(tmp_path, monkeypatch):
+    extra = Metric("steps_squared", "lower", False, "", "steps^2", lambda view: len(view) ** 2)
+    monkeypatch.setitem(METRICS, extra.name, extra)
+    with pytest.raises(ValueError, match="another metric set"):
+        run_sweep(ONE_CELL, tmp_path, operator_factory, workers=2, progress=False, report=False)

@@ -434,9 +434,9 @@ def run_cell(cell: Cell, operator_factory: OperatorFactory) -> list[dict[str, An
     return rows
 
 
-def _run_cell_job(cell: Cell, operator_factory: OperatorFactory) -> tuple[str, list[dict]]:
+def _run_cell_job(cell: Cell, operator_factory: OperatorFactory) -> list[dict]:
     warnings.simplefilter("ignore")
-    return cell.key(), run_cell(cell, operator_factory)
+    return run_cell(cell, operator_factory)
 
 
 # --- cell files -------------------------------------------------------------------------------
@@ -624,10 +624,9 @@ def _run_local(
     if workers <= 1:
         for cell in pending:
             with warnings.catch_warnings():
-                _, rows = _run_cell_job(cell, operator_factory)
+                rows = _run_cell_job(cell, operator_factory)
             on_done(cell, rows)
         return
-    by_key = {cell.key(): cell for cell in pending}
     pool = ProcessPoolExecutor(
         max_workers=workers,
         mp_context=get_context("spawn"),
@@ -635,12 +634,12 @@ def _run_local(
         initargs=(os.getpid(),),
     )
     try:
-        futures = {pool.submit(_run_cell_job, cell, operator_factory) for cell in pending}
+        cell_of = {pool.submit(_run_cell_job, cell, operator_factory): cell for cell in pending}
+        futures = set(cell_of)
         while futures:
             done, futures = wait(futures, return_when=FIRST_COMPLETED)
             for future in done:
-                key, rows = future.result()
-                on_done(by_key[key], rows)
+                on_done(cell_of[future], future.result())
     except BaseException:
         _stop_workers(pool)
         raise
@@ -685,13 +684,12 @@ def _run_ray(
         started = True
     try:
         remote = ray.remote(num_cpus=1)(_run_cell_job)
-        by_key = {cell.key(): cell for cell in pending}
         factory_ref = ray.put(operator_factory)
-        refs = [remote.remote(cell, factory_ref) for cell in pending]
+        cell_of = {remote.remote(cell, factory_ref): cell for cell in pending}
+        refs = list(cell_of)
         while refs:
             done, refs = ray.wait(refs, num_returns=1)
-            key, rows = ray.get(done[0])
-            on_done(by_key[key], rows)
+            on_done(cell_of[done[0]], ray.get(done[0]))
     finally:
         if started:
             ray.shutdown()
@@ -775,6 +773,13 @@ def run_sweep(
     bar.update(len(finished) * len(sweep.seeds))
 
     def on_done(cell: Cell, rows: list[dict[str, Any]]) -> None:
+        key = cell.key()
+        if any(row.get("cell") != key or not METRICS.keys() <= row.keys() for row in rows):
+            raise ValueError(
+                f"the rows of {cell.label()} were computed with another metric set than this "
+                "process's: a worker process knows only the metrics registered when its modules "
+                "are imported (register them in an imported module, or run with workers=1)"
+            )
         write_cell(cells_dir, cell, rows)
         finished[cell.key()] = rows
         result.ran.append(cell.key())
