@@ -11,7 +11,7 @@ interruption only runs the cells that are missing.
     python scripts/benchmark.py --preset stress     # dt, k_a2 around U_h/2, omega_max
     python scripts/benchmark.py --filters harmonic,cbf --operators worst-case \\
         --axis dt=0.02,0.1 --axis robot.actuator_tau=0,0.2 --seeds 20
-    python scripts/benchmark.py --operators 'goal-seeking,delayed(inner=worst-case, tau=0.3)' \
+    python scripts/benchmark.py --operators 'goal-seeking,delayed(inner=worst-case, tau=0.3)' \\
         --variant paper: --variant slow:dt=0.1 --variant rate-limit:robot.omega_max=1
     python scripts/benchmark.py --engine ray        # a local Ray cluster (--address for one)
 
@@ -102,7 +102,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="starting sweep; the options below replace its parts (default: default)",
     )
     parser.add_argument("--filters", help=f"comma-separated, from {list_filters()}")
-    parser.add_argument("--operators", help=f"comma-separated, from {sorted(OPERATORS)}")
+    parser.add_argument(
+        "--operators",
+        help=f"comma-separated, from {sorted(OPERATORS)}; a name may carry arguments: "
+        "'delayed(inner=worst-case, tau=0.3)'",
+    )
     parser.add_argument(
         "--scenarios",
         help=f"comma-separated, from {sorted(SCENARIOS)}; name:start picks a named start "

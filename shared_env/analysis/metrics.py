@@ -595,6 +595,7 @@ for _metric in (
     ),
 ):
     register_metric(_metric)
+del _metric
 
 
 def timing_metrics() -> tuple[str, ...]:
