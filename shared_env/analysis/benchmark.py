@@ -309,8 +309,9 @@ DELAYED_ADVERSARY = "delayed(inner=worst-case, tau=0.3)"
 #: adversary and the same adversary with a 0.3 s input delay, under four configurations chosen
 #: so that the filters differ: the paper's defaults, a control period of 0.1 s, a turn-rate limit
 #: of 1 rad/s and a small allocation steepness beta = 0.2 (8 seeds, 768 episodes, about 45 s of
-#: CPU time: well under a minute on two free cores). ``stress`` crosses control period, robust gain below and above U_h/2 and a rate
-#: limit (360 episodes, about 1.5 min). Actuator lag and sensor noise are axes too
+#: CPU time: well under a minute on two free cores). ``stress`` crosses control period, robust
+#: gain below and above U_h/2 and a rate limit (360 episodes, about 1.5 min). Actuator lag and
+#: sensor noise are axes too
 #: (``robot.actuator_tau``, ``robot.position_noise``). The smoke preset's k_a1 = 16 meets the
 #: corrected Eq. (28) for the paper's obstacles, so the paper's guarantees hold there.
 PRESETS: dict[str, Sweep] = {
