@@ -577,8 +577,18 @@ class RayEngine:
 # --- optimisers ------------------------------------------------------------------------------
 
 
+def reflect_into_unit_cube(points: np.ndarray) -> np.ndarray:
+    """Fold points into [0, 1] by reflection at the faces (a triangle wave of period 2)."""
+    folded = np.mod(points, 2.0)
+    return np.where(folded > 1.0, 2.0 - folded, folded)
+
+
 class CMASearch:
-    """CMA-ES on the unit cube (``cma`` with bounds [0, 1]), restarted when it stops."""
+    """CMA-ES (``cma``) on the unit cube, restarted when it stops.
+
+    The strategy samples in R^d; each sample is evaluated at its reflection into [0, 1]^d and
+    told with that value, so the search is unconstrained and every candidate is feasible.
+    """
 
     def __init__(self, dimension: int, population: int, rng: np.random.Generator) -> None:
         self.dimension = dimension
@@ -591,7 +601,6 @@ class CMASearch:
 
         x0 = self.rng.uniform(0.0, 1.0, self.dimension)
         options = {
-            "bounds": [0.0, 1.0],
             "popsize": self.population,
             "seed": int(self.rng.integers(1, 2**31 - 1)),
             "verbose": -9,
@@ -607,7 +616,7 @@ class CMASearch:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             self.points = self.es.ask()
-        return np.clip(np.asarray(self.points, dtype=np.float64), 0.0, 1.0)
+        return reflect_into_unit_cube(np.asarray(self.points, dtype=np.float64))
 
     def tell(self, values: np.ndarray) -> None:
         with warnings.catch_warnings():
