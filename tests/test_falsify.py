@@ -343,3 +343,52 @@ def test_ray_and_local_engines_give_the_same_result():
     remote = falsify("harmonic", engine="ray", workers=2, **options)
     assert remote.worst_clearance == local.worst_clearance
     assert remote.best == local.best
+
+
+class _FakeRay:
+    """The part of Ray's API the engine uses, run in this process."""
+
+    def __init__(self):
+        self.initialized = False
+        self.calls = 0
+
+    def is_initialized(self):
+        return self.initialized
+
+    def init(self, **kwargs):
+        self.initialized = True
+
+    def shutdown(self):
+        self.initialized = False
+
+    def put(self, value):
+        return value
+
+    def get(self, refs):
+        return list(refs)
+
+    def remote(self, **kwargs):
+        fake = self
+
+        def wrap(function):
+            class Task:
+                @staticmethod
+                def remote(*args):
+                    fake.calls += 1
+                    return function(*args)
+
+            return Task
+
+        return wrap
+
+
+def test_ray_engine_splits_generations_into_tasks_with_the_local_result(monkeypatch):
+    fake = _FakeRay()
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    options = {"budget": 192, "progress": False, "families": ["worst-case-bias"], "seed": 2}
+    remote = falsify("harmonic", engine="ray", workers=3, **options)
+    local = falsify("harmonic", **options)
+    assert fake.calls >= 3 and not fake.initialized
+    assert remote.worst_clearance == local.worst_clearance
+    assert remote.best == local.best
+    assert remote.history == local.history

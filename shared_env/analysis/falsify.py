@@ -374,6 +374,7 @@ class EvaluatorSpec:
     seed: int
     samples: int | None
     horizon: float
+    token: str = ""
 
 
 class BatchEvaluator:
@@ -491,16 +492,18 @@ class BatchEvaluator:
         return result
 
 
-_REMOTE_EVALUATORS: dict[EvaluatorSpec, BatchEvaluator] = {}
+#: Evaluators of a worker process, by the token of the search they serve.
+_REMOTE_EVALUATORS: dict[str, BatchEvaluator] = {}
 
 
 def evaluate_remote(
     spec: EvaluatorSpec, family: str, start_kind: str, points: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Body of a remote task: evaluate ``points`` with the worker's evaluator for ``spec``."""
-    evaluator = _REMOTE_EVALUATORS.get(spec)
+    evaluator = _REMOTE_EVALUATORS.get(spec.token)
     if evaluator is None:
-        evaluator = _REMOTE_EVALUATORS[spec] = BatchEvaluator(spec)
+        _REMOTE_EVALUATORS.clear()
+        evaluator = _REMOTE_EVALUATORS[spec.token] = BatchEvaluator(spec)
     return evaluator.evaluate(family, start_kind, points)
 
 
@@ -916,6 +919,11 @@ def falsify(
     started = time.perf_counter()
     if method not in OPTIMISERS:
         raise ValueError(f"method={method!r} is invalid: choose from {list(METHODS)}")
+    if method == "cma" and importlib.util.find_spec("cma") is None:
+        raise ValueError(
+            "method='cma' is invalid here: the cma package is not installed "
+            "(pip install shared_env[falsify]), or use method='cem'"
+        )
     if engine not in ENGINES:
         raise ValueError(f"engine={engine!r} is invalid: choose from {list(ENGINES)}")
     families = list(families)
@@ -959,6 +967,7 @@ def falsify(
         seed=int(seed),
         samples=samples,
         horizon=float(horizon),
+        token=f"{os.getpid()}-{time.time_ns()}",
     )
     engine_obj: LocalEngine | RayEngine = (
         LocalEngine(spec) if engine == "local" else RayEngine(spec, workers, address)
