@@ -144,7 +144,11 @@ def test_same_seed_gives_the_same_result(method):
         "method": method,
         "families": ["worst-case-bias", "piecewise-after-entry"],
     }
+    np.random.seed(11)
+    expected = np.random.rand()
+    np.random.seed(11)
     first = falsify("harmonic", seed=7, **options)
+    assert np.random.rand() == expected  # numpy's global random state is left alone
     second = falsify("harmonic", seed=7, **options)
     assert first.worst_clearance == second.worst_clearance
     assert first.best == second.best

@@ -603,11 +603,14 @@ class CMASearch:
         import cma
 
         x0 = self.rng.uniform(0.0, 1.0, self.dimension)
+        rng = self.rng
         options = {
             "popsize": self.population,
-            "seed": int(self.rng.integers(1, 2**31 - 1)),
+            # Normal samples from this search's generator: seeded, and numpy's global state is
+            # left alone.
+            "randn": lambda *shape: rng.standard_normal(shape),
+            "seed": math.nan,
             "verbose": -9,
-            "CMA_diagonal": False,
         }
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -781,6 +784,11 @@ class FalsificationResult:
 
     def worst_case_trajectory(self) -> tuple[Trajectory, SharedControlEnv]:
         """Re-run the worst case in a single env; ValueError if it does not reproduce."""
+        if self.best.start is None:
+            raise ValueError(
+                "the search found no candidate with a start in the safe set M_s: there is no "
+                "worst case to re-run (enlarge the scenario's free space or the budget)"
+            )
         env = self.worst_case_env()
         operator = FamilyOperator(self.best.family, self.best.parameters, self.config.dt)
         trajectory = run_episode(env, operator, seed=self.best.seed, max_steps=self.best_steps)
@@ -872,7 +880,7 @@ def _progress_bar(total: int, enabled: bool, description: str) -> Any:
         return None
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, desc=description, unit="ep", leave=False)
+    return tqdm(total=total, desc=description, unit="ep", leave=False, mininterval=0.5)
 
 
 def falsify(
@@ -988,36 +996,22 @@ def falsify(
         "stop_below": stop_below,
     }
     master = np.random.default_rng(int(seed))
-    bar = _progress_bar(share * len(searches), progress, f"falsify {filter_name}")
+    log = SearchLog(_progress_bar(share * len(searches), progress, f"falsify {filter_name}"))
+    space = decoding_space(engine_obj, spec)
     results: list[FamilyResult] = []
-    history: list[dict[str, Any]] = []
-    overall = math.inf
-    evaluations_total = 0
     try:
         for family, start_kind in searches:
-            search_rng = np.random.default_rng(master.integers(0, 2**63))
-            result = _search(
-                engine_obj,
-                OPTIMISERS[method](
-                    START_DIMENSIONS[start_kind] + FAMILIES[family], population, search_rng
-                ),
-                family,
-                start_kind,
-                share,
-                stop_below,
-                bar,
-                history,
-                overall,
-                evaluations_total,
-                decoding_space(engine_obj, spec),
+            optimiser = OPTIMISERS[method](
+                START_DIMENSIONS[start_kind] + FAMILIES[family],
+                population,
+                np.random.default_rng(master.integers(0, 2**63)),
             )
-            overall = min(overall, result.worst_clearance)
-            evaluations_total += result.evaluations
-            results.append(result)
+            results.append(
+                _search(engine_obj, optimiser, space, family, start_kind, share, stop_below, log)
+            )
     finally:
         engine_obj.close()
-        if bar is not None:
-            bar.close()
+        log.close()
     best = min(results, key=lambda r: r.worst_clearance)
     return FalsificationResult(
         worst_clearance=best.worst_clearance,
@@ -1026,7 +1020,7 @@ def falsify(
         episodes=sum(r.episodes for r in results),
         evaluations=sum(r.evaluations for r in results),
         wall_time=time.perf_counter() - started,
-        history=history,
+        history=log.history,
         families=results,
         settings=settings,
         guarantees=guarantees,
@@ -1043,18 +1037,48 @@ def decoding_space(engine: LocalEngine | RayEngine, spec: EvaluatorSpec) -> Sear
     return SearchSpace(spec.scenario, EnvConfig.from_mapping(spec.config), spec.seed, spec.samples)
 
 
+class SearchLog:
+    """Best values per generation over all searches, and the progress bar."""
+
+    def __init__(self, bar: Any) -> None:
+        self.bar = bar
+        self.history: list[dict[str, Any]] = []
+        self.best_so_far = math.inf
+        self.evaluations = 0
+
+    def generation(
+        self, family: str, start_kind: str, index: int, evaluated: int, best: float
+    ) -> None:
+        self.evaluations += evaluated
+        self.best_so_far = min(self.best_so_far, best)
+        self.history.append(
+            {
+                "family": family,
+                "start_kind": start_kind,
+                "generation": index,
+                "evaluations": self.evaluations,
+                "best": best,
+                "best_so_far": self.best_so_far,
+            }
+        )
+        if self.bar is not None:
+            self.bar.update(evaluated)
+            self.bar.set_postfix(family=family, start=start_kind, worst=f"{self.best_so_far:.4f}")
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
 def _search(
     engine: LocalEngine | RayEngine,
     optimiser: CMASearch | CEMSearch,
+    space: SearchSpace,
     family: str,
     start_kind: str,
     budget: int,
     stop_below: float | None,
-    bar: Any,
-    history: list[dict[str, Any]],
-    overall: float,
-    evaluations_before: int,
-    space: SearchSpace,
+    log: SearchLog,
 ) -> FamilyResult:
     """One (family, start kind) search of ``budget`` candidates."""
     started = time.perf_counter()
@@ -1063,7 +1087,6 @@ def _search(
     best_steps = 0
     evaluations = episodes = 0
     generation_best: list[float] = []
-    generation = 0
     while evaluations < budget:
         points = optimiser.ask()
         take = min(len(points), budget - evaluations)
@@ -1075,24 +1098,10 @@ def _search(
         evaluations += take
         episodes += int((steps > 0).sum())
         k = int(np.argmin(values))
-        if values[k] < best_value:
+        if best_point is None or values[k] < best_value:
             best_value, best_point, best_steps = float(values[k]), points[k].copy(), int(steps[k])
-        overall = min(overall, best_value)
         generation_best.append(float(values[k]))
-        history.append(
-            {
-                "family": family,
-                "start_kind": start_kind,
-                "generation": generation,
-                "evaluations": evaluations_before + evaluations,
-                "best": float(values[k]),
-                "best_so_far": overall,
-            }
-        )
-        generation += 1
-        if bar is not None:
-            bar.update(take)
-            bar.set_postfix(family=family, start=start_kind, worst=f"{overall:.4f}")
+        log.generation(family, start_kind, len(generation_best) - 1, take, float(values[k]))
         if stop_below is not None and best_value < stop_below:
             break
     assert best_point is not None
