@@ -100,6 +100,7 @@ def test_constant_after_entry_hole_where_the_guarantee_check_passes():
 
 @pytest.mark.xfail(
     strict=True,
+    raises=AssertionError,
     reason="the harmonic filter has no robust treatment of the singular line yet: a constant "
     "deflection of -0.605 from a head-on start rides the line into the saddle",
 )
@@ -124,6 +125,7 @@ def test_reproduction_of_the_singular_line_collision_is_fixed():
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=False,
+    raises=AssertionError,
     reason="the harmonic filter collides from head-on starts until the singular line is "
     "treated robustly, and at large dt without a discrete-time margin",
 )
@@ -396,3 +398,13 @@ def test_ray_engine_splits_generations_into_tasks_with_the_local_result(monkeypa
     assert remote.worst_clearance == local.worst_clearance
     assert remote.best == local.best
     assert remote.history == local.history
+
+
+def test_a_filter_object_is_searched_and_its_record_written_without_a_session(tmp_path):
+    safety_filter = shared_env.make_filter("none")
+    result = small_search(safety_filter, families=["worst-case-bias"], starts=["singular"])
+    assert result.collision
+    names = {path.name for path in result.write(tmp_path, figures=False)}
+    assert names == {"falsification.json"}
+    record = json.loads((tmp_path / "falsification.json").read_text())
+    assert record["filter"] == "none" and record["session"] is None
