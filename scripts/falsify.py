@@ -75,6 +75,18 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--horizon", type=float, default=20.0, help="longest episode in seconds (default 20)"
     )
     parser.add_argument(
+        "--samples",
+        type=int,
+        default=None,
+        help="scenario samples searched (default 8 with random obstacles, else 1)",
+    )
+    parser.add_argument(
+        "--stop-below",
+        type=float,
+        default=None,
+        help="end each search once its least clearance is below this (e.g. 0)",
+    )
+    parser.add_argument(
         "--out", default=None, help="output folder (default runs/falsify/<filter>-<scenario>)"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -127,6 +139,8 @@ def main(argv: list[str] | None = None) -> int:
             population=args.population,
             horizon=args.horizon,
             workers=args.workers,
+            samples=args.samples,
+            stop_below=args.stop_below,
         )
     except ValueError as error:
         raise SystemExit(str(error)) from error

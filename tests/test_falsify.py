@@ -225,6 +225,8 @@ def test_falsify_script_prints_the_table_and_writes_the_files(tmp_path, capsys):
             "aimed",
             "--config",
             '{"dt": 0.1}',
+            "--stop-below",
+            "0",
             "--out",
             str(out),
             "--no-progress",
@@ -235,7 +237,8 @@ def test_falsify_script_prints_the_table_and_writes_the_files(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "worst_clearance" in text and "constant-after-entry" in text and "COLLISION" in text
     assert (out / "worst_case.json").exists() and (out / "falsification.json").exists()
-    assert json.loads((out / "falsification.json").read_text())["config"]["dt"] == 0.1
+    record = json.loads((out / "falsification.json").read_text())
+    assert record["config"]["dt"] == 0.1 and record["stop_below"] == 0.0
 
 
 def test_falsify_script_rejects_an_unknown_family():
