@@ -25,6 +25,7 @@ from shared_env.analysis.falsify import (
     FamilyPolicy,
     SearchSpace,
     falsify,
+    falsify_grid,
 )
 from shared_env.analysis.session import Session, replay
 
@@ -411,3 +412,30 @@ def test_a_filter_object_is_searched_and_its_record_written_without_a_session(tm
     assert names == {"falsification.json"}
     record = json.loads((tmp_path / "falsification.json").read_text())
     assert record["filter"] == "none" and record["session"] is None
+
+
+def test_grid_writes_one_row_and_one_counterexample_per_cell(tmp_path):
+    rows = falsify_grid(
+        ["none", "harmonic"],
+        ["paper-single"],
+        {"defaults": {}, "omega_max=0.3": {"robot.omega_max": 0.3}},
+        tmp_path,
+        budget=160,
+        progress=False,
+        figures=False,
+        families=["worst-case-bias"],
+        starts=["singular"],
+    )
+    assert [(r["filter"], r["config"]) for r in rows] == [
+        ("none", "defaults"),
+        ("none", "omega_max=0.3"),
+        ("harmonic", "defaults"),
+        ("harmonic", "omega_max=0.3"),
+    ]
+    for row in rows:
+        session = Session.load(tmp_path / row["counterexample"])
+        assert min(step["step_clearance"] for step in session.steps) == row["worst_clearance"]
+    assert rows[0]["collision"] and rows[0]["guarantees_hold"] is None
+    assert rows[2]["guarantees_hold"] is False
+    table = (tmp_path / "falsification.csv").read_text().splitlines()
+    assert len(table) == 5 and table[0].startswith("filter,scenario,config")

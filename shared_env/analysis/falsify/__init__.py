@@ -47,7 +47,8 @@ start and inputs, and the optimisers draw from generators seeded from ``seed``.
 Modules: :mod:`.space` (starts and the unit cube), :mod:`.families` (the input families),
 :mod:`.evaluate` (episodes on the vector env, locally or as Ray tasks), :mod:`.optimise` (CMA-ES,
 cross-entropy), :mod:`.result` (results, the worst case's files) and :mod:`.search`
-(:func:`falsify`).
+(:func:`falsify`) and :mod:`.grid` (:func:`falsify_grid`: one row and one worst case per
+filter, scenario and configuration).
 """
 
 from shared_env.analysis.falsify.families import (
@@ -57,6 +58,7 @@ from shared_env.analysis.falsify.families import (
     FamilyOperator,
     FamilyPolicy,
 )
+from shared_env.analysis.falsify.grid import falsify_grid
 from shared_env.analysis.falsify.optimise import METHODS, CEMSearch, CMASearch
 from shared_env.analysis.falsify.result import FalsificationResult, FamilyResult
 from shared_env.analysis.falsify.search import ENGINES, HORIZON, falsify
@@ -79,4 +81,5 @@ __all__ = [
     "FamilyResult",
     "SearchSpace",
     "falsify",
+    "falsify_grid",
 ]
