@@ -91,8 +91,9 @@ def falsify(
         method: "cma" (CMA-ES, restarted when it stops) or "cem" (cross-entropy method).
         families: input families from :data:`FAMILIES`.
         starts: start kinds from :data:`START_KINDS`.
-        engine: "local" (this process, the vector env on numba's threads) or "ray" (each
-            generation split over ``workers`` Ray tasks; ``address`` of a running cluster).
+        engine: "local" (this process, one thread: on a shared machine numba's threads cost
+            more than they give at these batch sizes) or "ray" (each generation split over
+            ``workers`` Ray tasks; ``address`` of a running cluster).
         progress: show a progress bar (tqdm).
         population: candidates per generation (default: :func:`default_population`).
         horizon: longest episode (s).
