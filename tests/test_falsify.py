@@ -4,7 +4,8 @@ Regression tests of the singular-line hole of the harmonic filter live here too:
 an obstacle's centre rides the line through the goal point and the centre (the stable manifold of
 the field's saddle) when the operator holds a constant deflection that cancels the singular-line
 perturbation. ``SINGULAR_LINE_HOLE_OPEN`` says whether the current filter still has that hole;
-flip it to False once the filter treats the singular line robustly.
+flip it to False once the filter treats the singular line robustly (and the strict xfail of the
+reproduction then turns into a pass).
 """
 
 from __future__ import annotations
@@ -30,9 +31,12 @@ from shared_env.analysis.falsify import (
 from shared_env.analysis.session import Session, replay
 
 #: Whether ``filter="harmonic"`` still collides from a head-on start under a constant deflection
-#: held after entry into M_d (True on the current code; False once the singular line is treated
-#: robustly).
+#: held after entry into M_d where its guarantee report holds (k_a1 at 1.1 times the corrected
+#: Eq. 28): True on the current code; False once the singular line is treated robustly.
 SINGULAR_LINE_HOLE_OPEN = True
+#: The same search at the default configuration, whose k_a1 does not meet the corrected Eq. (28):
+#: it may keep colliding after the singular-line treatment for want of gain.
+HEAD_ON_COLLISION_AT_DEFAULTS = True
 
 #: Budget of the CI-sized searches (candidates).
 CI_BUDGET = 1200
@@ -84,7 +88,8 @@ def test_constant_after_entry_family_recovers_the_singular_line_hole():
     result = small_search(
         "harmonic", families=["constant-after-entry"], starts=["singular"], budget=3000
     )
-    assert result.collision == SINGULAR_LINE_HOLE_OPEN
+    assert result.guarantees["holds"] is False
+    assert result.collision == HEAD_ON_COLLISION_AT_DEFAULTS
     if result.collision:
         assert result.best.family == "constant-after-entry"
         assert result.best.start_kind == "singular"
