@@ -4,8 +4,8 @@ Regression tests of the singular-line hole of the harmonic filter live here too:
 an obstacle's centre rides the line through the goal point and the centre (the stable manifold of
 the field's saddle) when the operator holds a constant deflection that cancels the singular-line
 perturbation. ``SINGULAR_LINE_HOLE_OPEN`` says whether the current filter still has that hole;
-flip it to False once the filter treats the singular line robustly (and the strict xfail of the
-reproduction then turns into a pass).
+flip it to False once the filter treats the singular line robustly; the reproduction's strict
+xfail then reports XPASS, and its marker is to be removed.
 """
 
 from __future__ import annotations
