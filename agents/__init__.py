@@ -29,8 +29,8 @@ from agents.corruptions import (
 from agents.human import FajenWarren, Waypoints
 from agents.keyboard import KeyboardRamp, KeySchedule
 from agents.scripted import Crossover, GoalSeeking, Idle, WorstCaseAdversary
-from shared_env.config import EnvConfig
 from shared_env.assembly import resolve_config
+from shared_env.config import EnvConfig
 
 #: Folder of the PPO surrogates shipped with the package (``<name>.zip`` + ``<name>.json``).
 MODELS_DIR = Path(__file__).resolve().parent / "models"

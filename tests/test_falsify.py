@@ -1,11 +1,10 @@
 """The falsifier: it finds the collisions it should, is reproducible, and writes replayable cases.
 
-Regression tests of the singular-line hole of the harmonic filter live here too: a robot aimed at
-an obstacle's centre rides the line through the goal point and the centre (the stable manifold of
-the field's saddle) when the operator holds a constant deflection that cancels the singular-line
-perturbation. ``SINGULAR_LINE_HOLE_OPEN`` says whether the current filter still has that hole;
-flip it to False once the filter treats the singular line robustly; the reproduction's strict
-xfail then reports XPASS, and its marker is to be removed.
+Regression tests of the singular-line hole live here too: with a fixed turn as its only defence,
+a robot aimed at an obstacle's centre rode the line through the goal point and the centre (the
+stable manifold of the field's saddle) when the operator held a constant deflection that cancelled
+the turn. The harmonic filter's singular-line offset closes it; the searches below must find no
+collision where they once did.
 """
 
 from __future__ import annotations
@@ -30,13 +29,11 @@ from shared_env.analysis.falsify import (
 )
 from shared_env.analysis.session import Session, replay
 
-#: Whether ``filter="harmonic"`` still collides from a head-on start under a constant deflection
-#: held after entry into M_d where its guarantee report holds (k_a1 at 1.1 times the corrected
-#: Eq. 28): True on the current code; False once the singular line is treated robustly.
-SINGULAR_LINE_HOLE_OPEN = True
-#: The same search at the default configuration, whose k_a1 does not meet the corrected Eq. (28):
-#: it may keep colliding after the singular-line treatment for want of gain.
-HEAD_ON_COLLISION_AT_DEFAULTS = True
+#: Whether ``filter="harmonic"`` collides from a head-on start under a constant deflection held
+#: after entry into M_d where its guarantee report holds (k_a1 at 1.1 times the corrected Eq. 28).
+SINGULAR_LINE_HOLE_OPEN = False
+#: The same search at the default configuration.
+HEAD_ON_COLLISION_AT_DEFAULTS = False
 
 #: Budget of the CI-sized searches (candidates).
 CI_BUDGET = 1200
@@ -66,7 +63,7 @@ def small_search(filter_name: str, config: dict | None = None, **kwargs):
     [
         ("none", {}),
         ("harmonic-no-robust", {"dt": 0.1}),
-        ("harmonic", {"robot.omega_max": 0.3}),
+        ("harmonic-no-guard", {"robot.omega_max": 0.3}),
     ],
 )
 def test_finds_a_collision_at_a_ci_budget(filter_name, config):
@@ -104,12 +101,6 @@ def test_constant_after_entry_hole_where_the_guarantee_check_passes():
     assert result.collision == SINGULAR_LINE_HOLE_OPEN
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="the harmonic filter has no robust treatment of the singular line yet: a constant "
-    "deflection of -0.605 from a head-on start rides the line into the saddle",
-)
 def test_reproduction_of_the_singular_line_collision_is_fixed():
     env = shared_env.SharedControlEnv(
         scenario="paper-room",
@@ -129,12 +120,6 @@ def test_reproduction_of_the_singular_line_collision_is_fixed():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=False,
-    raises=AssertionError,
-    reason="the harmonic filter collides from head-on starts until the singular line is "
-    "treated robustly, and at large dt without a discrete-time margin",
-)
 @pytest.mark.parametrize("scenario", sorted(shared_env.list_scenarios()))
 def test_smoke_falsification_of_harmonic_finds_no_penetration(scenario):
     result = falsify("harmonic", scenario=scenario, budget=2400, progress=False, seed=1)
@@ -184,7 +169,9 @@ def test_random_scenario_samples_are_searched_and_reproducible():
 
 
 def test_written_worst_case_replays_and_records_the_search(tmp_path):
-    result = small_search("harmonic", {"robot.omega_max": 0.3}, families=["worst-case-bias"])
+    result = small_search(
+        "harmonic-no-guard", {"robot.omega_max": 0.3}, families=["worst-case-bias"]
+    )
     written = result.write(tmp_path)
     names = {path.name for path in written}
     assert {"worst_case.json", "worst_case.csv", "falsification.json"} <= names

@@ -22,8 +22,9 @@ from shared_env.analysis.falsify.families import FAMILIES
 from shared_env.analysis.falsify.optimise import METHODS, OPTIMISERS, CEMSearch, CMASearch
 from shared_env.analysis.falsify.result import FalsificationResult, FamilyResult
 from shared_env.analysis.falsify.space import START_DIMENSIONS, START_KINDS, SearchSpace
+from shared_env.assembly import resolve_config
 from shared_env.config import EnvConfig
-from shared_env.env import SharedControlEnv, resolve_config
+from shared_env.env import SharedControlEnv
 from shared_env.filters import SafetyFilter
 from shared_env.model.theory import GuaranteeWarning, check_guarantees
 from shared_env.scenarios import Scenario, make_scenario
