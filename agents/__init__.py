@@ -9,6 +9,7 @@ dt take them as keywords ``u_h_max`` and ``dt`` with the env's defaults (2 rad/s
 from __future__ import annotations
 
 import inspect
+import json
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -43,13 +44,33 @@ PPO_MODELS = {
 }
 
 
+def shipped_model_sha256(stem: str) -> str:
+    """The SHA-256 recorded for a shipped model in ``<MODELS_DIR>/<stem>.json``."""
+    record_path = MODELS_DIR / f"{stem}.json"
+    try:
+        digest = json.loads(record_path.read_text()).get("sha256")
+    except (OSError, ValueError) as error:
+        raise ValueError(f"model record {str(record_path)!r} is unreadable: {error}") from error
+    if not isinstance(digest, str):
+        raise ValueError(f"model record {str(record_path)!r} is invalid: it records no sha256")
+    return digest
+
+
 def _ppo(stem: str) -> Callable[..., BaseOperator]:
-    def factory(path: str | Path | None = None, **kwargs: Any) -> BaseOperator:
+    def factory(path: str | Path | None = None, trust: bool = False, **kwargs: Any) -> BaseOperator:
         from agents.sb3 import PPOOperator
 
-        return PPOOperator(MODELS_DIR / f"{stem}.zip" if path is None else path, **kwargs)
+        if path is None:
+            return PPOOperator(
+                MODELS_DIR / f"{stem}.zip", sha256=shipped_model_sha256(stem), **kwargs
+            )
+        return PPOOperator(path, trust=trust, **kwargs)
 
-    factory.__doc__ = f"The shipped PPO surrogate {stem!r} (agents/models/{stem}.zip)."
+    factory.__doc__ = (
+        f"The shipped PPO surrogate {stem!r} (agents/models/{stem}.zip, checked against the "
+        "SHA-256 in its record), or the model at ``path``; ``trust=True`` lets a model from "
+        "``path`` unpickle entries acting does not need (see agents.sb3.load_sb3_model)."
+    )
     return factory
 
 

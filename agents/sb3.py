@@ -22,7 +22,11 @@ Importing this module needs the ``rl`` extra (stable-baselines3 and torch).
 
 from __future__ import annotations
 
+import hashlib
+import io
+import json
 import time
+import zipfile
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -202,6 +206,133 @@ class SB3VecEnv(VecEnv):
         return [None for _ in range(self.num_envs)]
 
 
+#: Serialized (pickled) entries of an SB3 ``data`` record that acting never needs, with what
+#: replaces them on loading (SB3's ``custom_objects``), so they are never unpickled. The
+#: observation and action spaces are rebuilt from their recorded shapes and the policy class
+#: is the algorithm's ``MlpPolicy``.
+INERT_OBJECTS: dict[str, Any] = {
+    "lr_schedule": 0.0,
+    "learning_rate": 0.0,
+    "clip_range": 0.2,
+    "clip_range_vf": None,
+    "_last_obs": None,
+    "_last_episode_starts": None,
+    "_last_original_obs": None,
+    "ep_info_buffer": None,
+    "ep_success_buffer": None,
+    "rollout_buffer_class": None,
+    "replay_buffer_class": None,
+    "action_noise": None,
+}
+
+
+def file_sha256(data: bytes) -> str:
+    """Hex SHA-256 digest of ``data``."""
+    return hashlib.sha256(data).hexdigest()
+
+
+def _space_shape(data: Mapping[str, Any], key: str, path: Path) -> tuple[int, ...]:
+    space = data.get(key)
+    shape = space.get("_shape") if isinstance(space, Mapping) else None
+    if (
+        not isinstance(shape, list)
+        or not shape
+        or not all(isinstance(n, int) and not isinstance(n, bool) and 0 < n < 10**6 for n in shape)
+    ):
+        raise ValueError(
+            f"model file {str(path)!r} is invalid: {key} has no usable recorded shape ({shape!r})"
+        )
+    return tuple(shape)
+
+
+def safe_custom_objects(data: Mapping[str, Any], policy_class: type, path: Path) -> dict[str, Any]:
+    """SB3 ``custom_objects`` that replace every pickled entry acting does not need.
+
+    The observation space is the env's Box (:func:`shared_env.env.observation_bounds`) when the
+    recorded size is one of the env's, else an unbounded Box of that shape; the action space is
+    ``Box(-1, 1)`` of the recorded shape (the joystick deflection).
+    """
+    from shared_env.env import observation_bounds
+
+    obs_shape = _space_shape(data, "observation_space", path)
+    action_shape = _space_shape(data, "action_space", path)
+    observation_space = gym.spaces.Box(-np.inf, np.inf, obs_shape, dtype=np.float32)
+    for k_obstacles in range(obs_shape[0] if len(obs_shape) == 1 else 0):
+        low, high = observation_bounds(k_obstacles)
+        if low.size >= obs_shape[0]:
+            if low.size == obs_shape[0]:
+                observation_space = gym.spaces.Box(low, high, dtype=np.float32)
+            break
+    objects = {key: value for key, value in INERT_OBJECTS.items() if key in data}
+    objects["policy_class"] = policy_class
+    objects["observation_space"] = observation_space
+    objects["action_space"] = gym.spaces.Box(-1.0, 1.0, action_shape, dtype=np.float32)
+    return objects
+
+
+def pickled_entries(data: Mapping[str, Any]) -> list[str]:
+    """Keys of an SB3 ``data`` record that SB3 would unpickle (cloudpickle) on loading."""
+    return sorted(
+        key for key, item in data.items() if isinstance(item, Mapping) and ":serialized:" in item
+    )
+
+
+def load_sb3_model(
+    path: str | Path,
+    algorithm: str = "PPO",
+    trust: bool = False,
+    sha256: str | None = None,
+) -> Any:
+    """Load a stable-baselines3 model without unpickling anything acting does not need.
+
+    An SB3 ``.zip`` stores schedules, spaces and buffers as pickles, and unpickling runs
+    arbitrary code chosen by whoever wrote the file. Loading therefore passes SB3
+    ``custom_objects`` for every such entry acting does not need (:data:`INERT_OBJECTS`, the
+    spaces, the policy class), and the weights go through ``torch.load(weights_only=True)``.
+    A file that still holds a pickled entry beyond those is refused unless ``trust=True``.
+
+    Args:
+        path: the model's ``.zip``.
+        algorithm: "PPO", "A2C" or "SAC".
+        trust: allow the remaining pickled entries to be unpickled (only for files from a
+            source you trust).
+        sha256: expected hex SHA-256 of the file (the shipped models are checked against the
+            digest in their training record); a mismatch raises ValueError.
+    """
+    import stable_baselines3 as sb3
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"path={str(path)!r} is invalid: no such model file")
+    if algorithm not in ("PPO", "A2C", "SAC"):
+        raise ValueError(f"algorithm={algorithm!r} is invalid: choose PPO, A2C or SAC")
+    raw = path.read_bytes()
+    if sha256 is not None and file_sha256(raw) != sha256:
+        raise ValueError(
+            f"model file {str(path)!r} is refused: its SHA-256 {file_sha256(raw)} differs from "
+            f"the recorded {sha256} (the file was changed after training)"
+        )
+    try:
+        with zipfile.ZipFile(io.BytesIO(raw)) as archive:
+            data = json.loads(archive.read("data").decode())
+    except (zipfile.BadZipFile, KeyError, UnicodeDecodeError, ValueError) as error:
+        raise ValueError(
+            f"model file {str(path)!r} is invalid: not a stable-baselines3 zip ({error})"
+        ) from error
+    if not isinstance(data, dict):
+        raise ValueError(f"model file {str(path)!r} is invalid: its data record is not an object")
+    cls = getattr(sb3, algorithm)
+    objects = safe_custom_objects(data, cls.policy_aliases["MlpPolicy"], path)
+    remaining = [key for key in pickled_entries(data) if key not in objects]
+    if remaining and not trust:
+        raise ValueError(
+            f"model file {str(path)!r} is refused: loading it would unpickle {remaining}, and "
+            "unpickling runs whatever code the file's author chose; pass trust=True only for a "
+            "file from a source you trust"
+        )
+    return cls.load(io.BytesIO(raw), device="cpu", custom_objects=objects)
+
+
 class PPOOperator(BaseOperator):
     """A saved stable-baselines3 policy acting through the operator interface.
 
@@ -210,6 +341,9 @@ class PPOOperator(BaseOperator):
         deterministic: act with the policy's mean (True) or sample from it.
         seed: seeds torch's sampling when ``deterministic`` is False.
         algorithm: "PPO" (the default), "A2C" or "SAC": the SB3 class that saved the model.
+        trust: let loading unpickle entries beyond those acting needs (see
+            :func:`load_sb3_model`); leave False for files from elsewhere.
+        sha256: expected SHA-256 of the file; a mismatch raises ValueError.
     """
 
     def __init__(
@@ -218,18 +352,13 @@ class PPOOperator(BaseOperator):
         deterministic: bool = True,
         seed: int | None = None,
         algorithm: str = "PPO",
+        trust: bool = False,
+        sha256: str | None = None,
     ) -> None:
         super().__init__(seed)
-        import stable_baselines3 as sb3
-
-        path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"path={str(path)!r} is invalid: no such model file")
-        if algorithm not in ("PPO", "A2C", "SAC"):
-            raise ValueError(f"algorithm={algorithm!r} is invalid: choose PPO, A2C or SAC")
-        self.path = path
+        self.path = Path(path)
         self.deterministic = deterministic
-        self.model = getattr(sb3, algorithm).load(str(path), device="cpu")
+        self.model = load_sb3_model(path, algorithm, trust=trust, sha256=sha256)
         if seed is not None:
             self.model.set_random_seed(seed)
 

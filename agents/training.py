@@ -20,6 +20,7 @@ Importing this module needs the ``rl`` extra.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import platform
@@ -210,6 +211,7 @@ def train(
     record = {
         "name": name,
         "model": model_path.name,
+        "sha256": hashlib.sha256(model_path.read_bytes()).hexdigest(),
         "spec": asdict(spec),
         "filter": spec.filter,
         "reward": spec.reward,
