@@ -40,6 +40,7 @@ import shared_env
 from agents.sb3 import SB3VecEnv
 from agents.scripted import GoalSeeking
 from shared_env.analysis.io import write_json
+from shared_env.analysis.paths import file_stem, output_folder
 
 KINDS = ("cooperative", "filter-aware", "adversary")
 
@@ -182,7 +183,13 @@ def train(
     progress: bool = True,
     verbose: int = 0,
 ) -> dict[str, Any]:
-    """Train a surrogate, save ``<out>/<name>.zip`` and ``<out>/<name>.json``; return the record."""
+    """Train a surrogate, save ``<out>/<name>.zip`` and ``<out>/<name>.json``; return the record.
+
+    ``name`` must be a bare file stem and ``out`` a folder (ValueError naming them otherwise),
+    checked before training starts.
+    """
+    file_stem(name, "name")
+    out = output_folder(out, "out")
     threads = choose_threads(threads)
     env = make_training_env(spec)
     ppo_kwargs = dict(spec.ppo)
@@ -202,12 +209,14 @@ def train(
     wall0, cpu0 = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=spec.total_steps, callback=callbacks, tb_log_name=name)
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
-    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     model_path = out / f"{name}.zip"
     partial = out / f".{name}.partial.zip"
-    model.save(str(partial))
-    os.replace(partial, model_path)
+    try:
+        model.save(str(partial))
+        os.replace(partial, model_path)
+    finally:
+        partial.unlink(missing_ok=True)
     record = {
         "name": name,
         "model": model_path.name,
@@ -236,7 +245,7 @@ def train(
 
 def save_record(record: dict[str, Any], out: str | Path) -> Path:
     """Write a training record as ``<out>/<name>.json`` (atomically)."""
-    path = Path(out) / f"{record['name']}.json"
+    path = output_folder(out, "out") / f"{file_stem(record['name'], 'name')}.json"
     write_json(path, record)
     return path
 

@@ -26,6 +26,7 @@ from typing import Any
 
 from agents import OPERATORS, make_operator
 from shared_env.analysis.benchmark import PRESETS, Sweep, run_sweep
+from shared_env.analysis.paths import argument_type, output_folder
 from shared_env.config import EnvConfig
 from shared_env.filters import list_filters
 from shared_env.scenarios import SCENARIOS
@@ -103,7 +104,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--workers", type=int, default=None, help="processes or Ray CPUs (default: 2 or fewer)"
     )
     parser.add_argument("--address", default=None, help="address of a running Ray cluster")
-    parser.add_argument("--out", default=None, help="output folder (default runs/benchmark-PRESET)")
+    parser.add_argument(
+        "--out",
+        default=None,
+        type=argument_type(output_folder, "--out"),
+        help="output folder (default runs/benchmark-PRESET)",
+    )
     parser.add_argument(
         "--fresh", action="store_true", help="run every cell again instead of resuming"
     )

@@ -21,6 +21,7 @@ import shared_env
 from agents import OPERATORS, PPO_MODELS, make_operator
 from agents.evaluation import OUTCOMES, evaluation_rows, markdown_table
 from shared_env.analysis.io import atomic_write_text, write_csv, write_json
+from shared_env.analysis.paths import argument_type, output_folder
 
 ADVERSARIES = {"ppo-adversary", "ppo-adversary-natural", "worst-case", "persistent-turn"}
 DEFAULT_OPERATORS = [*PPO_MODELS, "goal-seeking", "worst-case", "persistent-turn"]
@@ -39,7 +40,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--episodes", type=int, default=200, help="episodes per condition")
     parser.add_argument("--seed", type=int, default=100_000, help="first episode seed")
     parser.add_argument("--scenario", default="paper-room", help="evaluation scenario")
-    parser.add_argument("--out", default="runs/evaluation", help="output folder")
+    parser.add_argument(
+        "--out",
+        default="runs/evaluation",
+        type=argument_type(output_folder, "--out"),
+        help="output folder",
+    )
     parser.add_argument("--threads", type=int, default=1, help="torch threads for PPO policies")
     return parser.parse_args(argv)
 

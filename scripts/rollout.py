@@ -14,7 +14,8 @@ SVG; without the ``figures`` extra it writes the rendered final frame as a PNG i
 
 ``--replay FILE`` plays back a session recorded by ``scripts/teleop.py`` (its scenario, filter,
 configuration, seed and actions; the other episode options are ignored), checks that every step
-lands on the recorded pose and says so; the exit status is 1 when it does not.
+lands on the recorded pose and says so; the exit status is 1 when it does not. Replays write to
+runs/replay unless --out says otherwise.
 """
 
 from __future__ import annotations
@@ -33,9 +34,13 @@ import shared_env
 from agents import OPERATORS, make_operator
 from shared_env.analysis.io import write_csv, write_json
 from shared_env.analysis.metrics import CORE_METRICS, episode_summary, format_table
+from shared_env.analysis.paths import argument_type, config_text, input_file, output_folder
 from shared_env.analysis.rollout import Trajectory, run_episode
 from shared_env.config import overrides_from_text
 
+#: Output folder of rollouts, and of replays (so a replay never overwrites a rollout's files).
+DEFAULT_OUT = "runs/rollout"
+DEFAULT_REPLAY_OUT = "runs/replay"
 #: Frame stride of videos when --video-stride is not given.
 DEFAULT_STRIDE = {"mp4": 1, "gif": 3}
 
@@ -54,12 +59,23 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--episodes", type=int, default=10, help="number of episodes (seeds seed..seed+n-1)"
     )
     parser.add_argument("--seed", type=int, default=0, help="first seed")
-    parser.add_argument("--config", default=None, help="JSON overrides or a .json/.toml/.yaml file")
-    parser.add_argument("--out", default="runs/rollout", help="output folder")
+    parser.add_argument(
+        "--config",
+        default=None,
+        type=argument_type(config_text, "--config"),
+        help="JSON overrides or a .json/.toml/.yaml file",
+    )
+    parser.add_argument(
+        "--out",
+        default=None,
+        type=argument_type(output_folder, "--out"),
+        help="output folder (default runs/rollout, runs/replay with --replay)",
+    )
     parser.add_argument(
         "--replay",
         default=None,
         metavar="FILE",
+        type=argument_type(input_file, "--replay", (".json",)),
         help="play back a session file of scripts/teleop.py and check it matches",
     )
     parser.add_argument(
@@ -165,7 +181,7 @@ def run_rollouts(args: argparse.Namespace) -> int:
     scenario = shared_env.make_scenario(args.scenario)
     if args.start is not None:
         scenario = scenario.with_start(args.start)
-    out = Path(args.out)
+    out = Path(args.out or DEFAULT_OUT)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", shared_env.GuaranteeWarning)
         env = gym.make(
@@ -217,7 +233,7 @@ def run_replay(args: argparse.Namespace) -> int:
     if not path.exists():
         raise SystemExit(f"--replay={args.replay!r} is invalid: no such file")
     session = Session.load(path)
-    out = Path(args.out)
+    out = Path(args.out or DEFAULT_REPLAY_OUT)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", shared_env.GuaranteeWarning)
         env: Any = session.make_env(render_mode=render_mode_for(args))

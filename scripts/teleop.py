@@ -26,6 +26,7 @@ from pathlib import Path
 
 import shared_env
 from agents.keyboard import DEFAULT_RATE, TeleopSession
+from shared_env.analysis.paths import argument_type, config_text, output_folder
 from shared_env.config import overrides_from_text
 
 
@@ -39,7 +40,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--start", default=None, help="named start (paper-single: Z1, Z2, Z3)")
     parser.add_argument("--filter", default="harmonic", help=f"one of {shared_env.list_filters()}")
     parser.add_argument("--seed", type=int, default=0, help="episode seed (start and target)")
-    parser.add_argument("--config", default=None, help="JSON overrides, e.g. '{\"k_a1\": 0.7}'")
+    parser.add_argument(
+        "--config",
+        default=None,
+        type=argument_type(config_text, "--config"),
+        help="JSON overrides, e.g. '{\"k_a1\": 0.7}'",
+    )
     parser.add_argument(
         "--rate",
         type=float,
@@ -52,7 +58,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--streamlines", action="store_true", help="draw the active obstacle's field lines"
     )
-    parser.add_argument("--out", default="runs/teleop", help="output folder")
+    parser.add_argument(
+        "--out",
+        default="runs/teleop",
+        type=argument_type(output_folder, "--out"),
+        help="output folder",
+    )
     return parser.parse_args(argv)
 
 

@@ -24,6 +24,7 @@ import shlex
 import sys
 
 from agents.training import KINDS, TrainSpec, save_record, train
+from shared_env.analysis.paths import argument_type, config_text, file_stem, output_folder
 from shared_env.config import overrides_from_text
 
 
@@ -32,8 +33,18 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("kind", choices=KINDS, help="what the surrogate is trained to do")
-    parser.add_argument("--name", default=None, help="file stem of the model (default ppo-KIND)")
-    parser.add_argument("--out", default="runs/operators", help="output folder")
+    parser.add_argument(
+        "--name",
+        default=None,
+        type=argument_type(file_stem, "--name"),
+        help="file stem of the model (default ppo-KIND)",
+    )
+    parser.add_argument(
+        "--out",
+        default="runs/operators",
+        type=argument_type(output_folder, "--out"),
+        help="output folder",
+    )
     parser.add_argument("--scenario", default="paper-room", help="training scenario")
     parser.add_argument("--steps", type=int, default=300_000, help="environment steps in total")
     parser.add_argument("--num-envs", type=int, default=16, help="parallel envs in the batch")
@@ -44,10 +55,20 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--naturalness", type=float, default=0.0, help="naturalness weight (adversary)"
     )
-    parser.add_argument("--config", default=None, help="JSON EnvConfig overrides")
+    parser.add_argument(
+        "--config",
+        default=None,
+        type=argument_type(config_text, "--config"),
+        help="JSON EnvConfig overrides",
+    )
     parser.add_argument("--ppo", default=None, help="JSON PPO keyword overrides, e.g. n_steps")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default 1)")
-    parser.add_argument("--tensorboard", default=None, help="TensorBoard log folder")
+    parser.add_argument(
+        "--tensorboard",
+        default=None,
+        type=argument_type(output_folder, "--tensorboard"),
+        help="TensorBoard log folder",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser.parse_args(argv)
 
