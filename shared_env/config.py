@@ -29,14 +29,34 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import numbers
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal
+
+import numpy as np
 
 
 class ConfigError(ValueError):
     """A configuration key or value is invalid; the message names the field and the value."""
+
+
+#: Physical ranges of the configuration. They are wide (far beyond any robot this models) and
+#: exist so that no value can overflow the kernel's arithmetic, exhaust memory or stall a loop.
+MIN_DT = 1e-4  # s
+MAX_DT = 1.0  # s
+MAX_SPEED = 10.0  # m/s
+MAX_RATE = 1e3  # rad/s (U_h, omega_max, singular_perturbation)
+MAX_DISTANCE = 100.0  # m (radius, noise, clearances, target radius)
+MAX_TIME = 1e3  # s (goal horizon)
+MAX_TIME_CONSTANT = 100.0  # s (actuator lag)
+MAX_GAIN = 1e3  # k_a1, k_a2, beta, gamma
+MAX_EPS = 10.0
+MAX_HISTORY = 1000  # stored positions of the goal point
+MAX_STEPS = 10**7
+MAX_OBSTACLES_OBSERVED = 64
+MAX_REWARD_WEIGHT = 1e6
 
 
 def _require(condition: bool, name: str, value: Any, rule: str) -> None:
@@ -44,12 +64,34 @@ def _require(condition: bool, name: str, value: Any, rule: str) -> None:
         raise ConfigError(f"{name}={value!r} is invalid: {rule}")
 
 
+def _is_number(value: Any) -> bool:
+    """A real number that is not a bool (True and False are not numbers here)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
 def _finite(name: str, value: float) -> None:
+    _require(_is_number(value) and math.isfinite(value), name, value, "must be a finite number")
+
+
+def _in_range(name: str, value: float, low: float, high: float, low_open: bool = False) -> None:
+    """A finite number in [low, high] ((low, high] with ``low_open``); ConfigError otherwise."""
+    _finite(name, value)
+    above = value > low if low_open else value >= low
     _require(
-        isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value),
+        above and value <= high,
         name,
         value,
-        "must be a finite number",
+        f"must lie in {'(' if low_open else '['}{low:g}, {high:g}]",
+    )
+
+
+def _integer(name: str, value: Any, low: int, high: int) -> None:
+    """An integer (not a bool) in [low, high]; ConfigError otherwise."""
+    _require(
+        isinstance(value, int) and not isinstance(value, bool) and low <= value <= high,
+        name,
+        value,
+        f"must be an integer in [{low}, {high}]",
     )
 
 
@@ -78,22 +120,24 @@ class RobotConfig:
     radius: float = 0.0
 
     def __post_init__(self) -> None:
-        _finite("robot.v", self.v)
-        _require(self.v > 0, "robot.v", self.v, "must be > 0")
+        _in_range("robot.v", self.v, 0.0, MAX_SPEED, low_open=True)
         if self.v_max is not None:
-            _finite("robot.v_max", self.v_max)
+            _in_range("robot.v_max", self.v_max, 0.0, MAX_SPEED, low_open=True)
             _require(self.v_max >= self.v, "robot.v_max", self.v_max, f"must be >= v={self.v}")
-        for name in ("speed_noise", "actuator_tau", "position_noise", "heading_noise", "radius"):
-            value = getattr(self, name)
-            _finite(f"robot.{name}", value)
-            _require(value >= 0, f"robot.{name}", value, "must be >= 0")
+        _in_range("robot.speed_noise", self.speed_noise, 0.0, MAX_SPEED)
+        _in_range("robot.actuator_tau", self.actuator_tau, 0.0, MAX_TIME_CONSTANT)
+        _in_range("robot.position_noise", self.position_noise, 0.0, MAX_DISTANCE)
+        _in_range("robot.heading_noise", self.heading_noise, 0.0, 2 * math.pi)
+        _in_range("robot.radius", self.radius, 0.0, MAX_DISTANCE)
         _require(
-            isinstance(self.omega_max, (int, float)) and not math.isnan(self.omega_max),
+            _is_number(self.omega_max)
+            and not math.isnan(self.omega_max)
+            and self.omega_max > 0
+            and (math.isinf(self.omega_max) or self.omega_max <= MAX_RATE),
             "robot.omega_max",
             self.omega_max,
-            "must be a number (inf for no limit)",
+            f"must be a number in (0, {MAX_RATE:g}] or inf for no limit",
         )
-        _require(self.omega_max > 0, "robot.omega_max", self.omega_max, "must be > 0")
 
     @property
     def speed_bound(self) -> float:
@@ -138,30 +182,19 @@ class ControllerConfig:
     singular_band: float = 0.02
 
     def __post_init__(self) -> None:
-        for name in ("k_a1", "k_a2", "alpha", "beta", "gamma", "eps", "goal_horizon"):
-            _finite(f"controller.{name}", getattr(self, name))
-        _require(self.k_a1 > 0, "controller.k_a1", self.k_a1, "must be > 0")
-        _require(self.k_a2 >= 0, "controller.k_a2", self.k_a2, "must be >= 0")
+        _in_range("controller.k_a1", self.k_a1, 0.0, MAX_GAIN, low_open=True)
+        _in_range("controller.k_a2", self.k_a2, 0.0, MAX_GAIN)
+        _finite("controller.alpha", self.alpha)
         _require(0 < self.alpha < 1, "controller.alpha", self.alpha, "must satisfy 0 < alpha < 1")
-        for name in ("beta", "gamma", "eps", "goal_horizon"):
-            value = getattr(self, name)
-            _require(value > 0, f"controller.{name}", value, "must be > 0")
-        _require(
-            isinstance(self.history, int) and self.history >= 2,
-            "controller.history",
-            self.history,
-            "must be an integer >= 2",
-        )
-        _require(
-            isinstance(self.goal_degree, int) and 1 <= self.goal_degree <= 3,
-            "controller.goal_degree",
-            self.goal_degree,
-            "must be 1, 2 or 3",
-        )
-        for name in ("singular_perturbation", "singular_band", "goal_clearance"):
-            value = getattr(self, name)
-            _finite(f"controller.{name}", value)
-            _require(value >= 0, f"controller.{name}", value, "must be >= 0")
+        for name in ("beta", "gamma"):
+            _in_range(f"controller.{name}", getattr(self, name), 0.0, MAX_GAIN, low_open=True)
+        _in_range("controller.eps", self.eps, 0.0, MAX_EPS, low_open=True)
+        _integer("controller.history", self.history, 2, MAX_HISTORY)
+        _integer("controller.goal_degree", self.goal_degree, 1, 3)
+        _in_range("controller.goal_horizon", self.goal_horizon, 0.0, MAX_TIME, low_open=True)
+        _in_range("controller.goal_clearance", self.goal_clearance, 0.0, MAX_DISTANCE)
+        _in_range("controller.singular_perturbation", self.singular_perturbation, 0.0, MAX_RATE)
+        _in_range("controller.singular_band", self.singular_band, 0.0, MAX_DISTANCE)
 
 
 #: Named robot profiles: ``config={"robot": "irobot-create"}`` (or ``{"robot": {"profile": ...}}``
@@ -202,19 +235,23 @@ class RewardConfig:
 
     def __post_init__(self) -> None:
         _require(
-            self.kind in ("operator", "adversary"),
+            isinstance(self.kind, str) and self.kind in ("operator", "adversary"),
             "reward.kind",
             self.kind,
             "must be 'operator' or 'adversary' (pass a callable as reward= for your own)",
         )
         for f in fields(self):
             if f.name != "kind":
-                value = getattr(self, f.name)
-                _finite(f"reward.{f.name}", value)
-                _require(value >= 0, f"reward.{f.name}", value, "must be >= 0")
+                _in_range(f"reward.{f.name}", getattr(self, f.name), 0.0, MAX_REWARD_WEIGHT)
 
 
 GuaranteePolicy = Literal["warn", "raise", "ignore"]
+
+_GROUP_TYPES: dict[str, type] = {
+    "robot": RobotConfig,
+    "controller": ControllerConfig,
+    "reward": RewardConfig,
+}
 
 
 @dataclass(frozen=True)
@@ -243,30 +280,24 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
-        _finite("dt", self.dt)
-        _require(self.dt > 0, "dt", self.dt, "must be > 0")
-        _finite("U_h", self.U_h)
-        _require(self.U_h > 0, "U_h", self.U_h, "must be > 0")
+        _in_range("dt", self.dt, MIN_DT, MAX_DT)
+        _in_range("U_h", self.U_h, 0.0, MAX_RATE, low_open=True)
+        _integer("max_steps", self.max_steps, 1, MAX_STEPS)
+        _in_range("target_radius", self.target_radius, 0.0, MAX_DISTANCE, low_open=True)
+        _integer("obstacles_observed", self.obstacles_observed, 0, MAX_OBSTACLES_OBSERVED)
         _require(
-            isinstance(self.max_steps, int) and self.max_steps >= 1,
-            "max_steps",
-            self.max_steps,
-            "must be an integer >= 1",
-        )
-        _finite("target_radius", self.target_radius)
-        _require(self.target_radius > 0, "target_radius", self.target_radius, "must be > 0")
-        _require(
-            isinstance(self.obstacles_observed, int) and self.obstacles_observed >= 0,
-            "obstacles_observed",
-            self.obstacles_observed,
-            "must be an integer >= 0",
-        )
-        _require(
-            self.guarantees in ("warn", "raise", "ignore"),
+            isinstance(self.guarantees, str) and self.guarantees in ("warn", "raise", "ignore"),
             "guarantees",
             self.guarantees,
             "must be 'warn', 'raise' or 'ignore'",
         )
+        for name, cls in _GROUP_TYPES.items():
+            _require(
+                isinstance(getattr(self, name), cls),
+                name,
+                getattr(self, name),
+                f"must be a {cls.__name__}",
+            )
 
     # --- building and changing ---------------------------------------------------------------
     @classmethod
@@ -287,11 +318,7 @@ class EnvConfig:
         return json.dumps(self.to_dict(), indent=2, sort_keys=True)
 
 
-_GROUPS: dict[str, type] = {
-    "robot": RobotConfig,
-    "controller": ControllerConfig,
-    "reward": RewardConfig,
-}
+_GROUPS = _GROUP_TYPES
 
 
 def _leaf_paths() -> dict[str, str]:
@@ -323,97 +350,160 @@ def _encode(value: Any) -> Any:
     return value
 
 
-def _flatten(overrides: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    flat: dict[str, Any] = {}
+def _flatten(overrides: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """(key as given, value) pairs; a mapping is allowed only as the value of a group."""
+    flat: list[tuple[str, Any]] = []
     for key, value in overrides.items():
         if not isinstance(key, str):
             raise ConfigError(f"config key {key!r} is invalid: keys must be strings")
         path = f"{prefix}{key}"
         if isinstance(value, Mapping):
-            flat.update(_flatten(value, path + "."))
+            if path not in _GROUPS:
+                raise ConfigError(
+                    f"{path}={value!r} is invalid: a mapping is only allowed for the groups "
+                    f"{sorted(_GROUPS)}"
+                )
+            flat.extend(_flatten(value, path + "."))
+        elif path in _GROUPS:
+            raise ConfigError(
+                f"{path}={value!r} is invalid: give a mapping of its fields"
+                + (" or a robot profile name" if path == "robot" else "")
+            )
         else:
-            flat[path] = value
+            flat.append((path, value))
     return flat
 
 
-def _coerce(path: str, current: Any, value: Any) -> Any:
-    value = _decode(value)
-    if isinstance(current, bool) or isinstance(value, bool):
-        return value
-    if isinstance(current, float) and isinstance(value, int):
-        return float(value)
-    if isinstance(current, int) and isinstance(value, float) and value.is_integer():
-        return int(value)
+def _canonical(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """Dotted path -> value; unknown keys and a field given twice raise ConfigError."""
+    values: dict[str, Any] = {}
+    given_as: dict[str, str] = {}
+    for key, value in pairs:
+        path = key if "." in key else LEAF_PATHS.get(key, key)
+        if path not in LEAF_PATHS.values():
+            known = ", ".join(sorted(LEAF_PATHS.values()))
+            raise ConfigError(f"unknown configuration key {key!r}; known keys: {known}")
+        if path in values:
+            raise ConfigError(
+                f"{path} is given twice (as {given_as[path]!r}={values[path]!r} and "
+                f"{key!r}={value!r}): give it once"
+            )
+        values[path] = value
+        given_as[path] = key
+    return values
+
+
+def _field_type(path: str) -> str:
+    """The annotation (as text) of the field at ``path``."""
+    parts = path.split(".")
+    cls = _GROUPS[parts[0]] if len(parts) == 2 else EnvConfig
+    return str({f.name: f.type for f in fields(cls)}[parts[-1]])
+
+
+def _coerce(path: str, value: Any) -> Any:
+    """Numbers as the field's type (1 -> 1.0 for a float, 3.0 -> 3 for an integer), "inf" as
+    inf for a float; anything else unchanged, for the dataclass to accept or reject."""
+    kind = _field_type(path)
+    if kind.startswith("float"):
+        value = _decode(value)
+        return float(value) if _is_number(value) else value
+    if kind == "int" and _is_number(value):
+        if isinstance(value, numbers.Integral):
+            return int(value)
+        if math.isfinite(value) and float(value).is_integer() and abs(value) <= 2**53:
+            return int(value)
     return value
 
 
-def _expand_profile(overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """Replace ``robot: "<profile>"`` or ``robot.profile`` by the profile, then the overrides."""
+def _split_profile(overrides: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(the robot profile's values, the overrides without the profile selector).
+
+    A profile is selected by ``robot: "<profile>"``, ``robot: {"profile": ...}`` or
+    ``robot.profile``; it gives defaults that the other overrides may change.
+    """
     overrides = dict(overrides)
+    selectors: list[Any] = []
     robot = overrides.get("robot")
-    profile = None
     if isinstance(robot, str):
-        profile, robot = robot, {}
+        selectors.append(overrides.pop("robot"))
     elif isinstance(robot, Mapping) and "profile" in robot:
         robot = dict(robot)
-        profile = robot.pop("profile")
+        selectors.append(robot.pop("profile"))
+        overrides["robot"] = robot
     if "robot.profile" in overrides:
-        profile = overrides.pop("robot.profile")
-    if profile is None:
-        return overrides
-    if profile not in ROBOT_PROFILES:
+        selectors.append(overrides.pop("robot.profile"))
+    if not selectors:
+        return {}, overrides
+    if len(selectors) > 1:
+        raise ConfigError(f"robot.profile is given twice ({selectors!r}): give it once")
+    profile = selectors[0]
+    if not isinstance(profile, str) or profile not in ROBOT_PROFILES:
         raise ConfigError(
             f"robot profile {profile!r} is invalid: known profiles are {sorted(ROBOT_PROFILES)}"
         )
-    overrides["robot"] = {**ROBOT_PROFILES[profile], **(robot or {})}
-    return overrides
+    return {f"robot.{k}": v for k, v in ROBOT_PROFILES[profile].items()}, overrides
 
 
 def apply_overrides(config: EnvConfig, overrides: Mapping[str, Any]) -> EnvConfig:
-    """Apply nested, dotted or leaf-name overrides; unknown keys raise ConfigError.
+    """Apply nested, dotted or leaf-name overrides; ConfigError naming the key otherwise.
 
-    A robot profile (:data:`ROBOT_PROFILES`) is applied first, then the other overrides.
+    Unknown keys, a field given twice (say ``k_a1`` and ``controller.k_a1``), a mapping where a
+    value belongs and values outside the field's range are errors. A robot profile
+    (:data:`ROBOT_PROFILES`) is applied first, then the other overrides.
     """
-    if is_dataclass(overrides) and isinstance(overrides, EnvConfig):
+    if isinstance(overrides, EnvConfig):
         return overrides
+    if not isinstance(overrides, Mapping):
+        raise ConfigError(f"config={overrides!r} is invalid: give a mapping of overrides")
+    profile, rest = _split_profile(overrides)
+    values = {**profile, **_canonical(_flatten(rest))}
     grouped: dict[str, dict[str, Any]] = {}
     top: dict[str, Any] = {}
-    for key, value in _flatten(_expand_profile(overrides)).items():
-        path = key if "." in key else LEAF_PATHS.get(key, key)
+    for path, value in values.items():
         parts = path.split(".")
-        valid = path in LEAF_PATHS.values()
-        if not valid:
-            known = ", ".join(sorted(LEAF_PATHS.values()))
-            raise ConfigError(f"unknown configuration key {key!r}; known keys: {known}")
         if len(parts) == 1:
-            top[parts[0]] = _coerce(path, getattr(config, parts[0]), value)
+            top[path] = _coerce(path, value)
         else:
-            group, name = parts
-            current = getattr(getattr(config, group), name)
-            grouped.setdefault(group, {})[name] = _coerce(path, current, value)
+            grouped.setdefault(parts[0], {})[parts[1]] = _coerce(path, value)
     for group, changes in grouped.items():
         top[group] = dataclasses.replace(getattr(config, group), **changes)
     return dataclasses.replace(config, **top)
 
 
 def load_config(path: str | Path) -> EnvConfig:
-    """Read overrides from a JSON, TOML or YAML file and apply them to the defaults."""
+    """Read overrides from a JSON, TOML or YAML file and apply them to the defaults.
+
+    An unreadable file, a syntax error, a top level that is not a mapping and an invalid value
+    raise ConfigError naming the file.
+    """
     path = Path(path)
-    text = path.read_text()
     suffix = path.suffix.lower()
-    if suffix == ".json":
-        data = json.loads(text)
-    elif suffix == ".toml":
-        import tomllib
-
-        data = tomllib.loads(text)
-    elif suffix in (".yaml", ".yml"):
-        import yaml
-
-        data = yaml.safe_load(text) or {}
-    else:
+    if suffix not in (".json", ".toml", ".yaml", ".yml"):
         raise ConfigError(f"config file {str(path)!r} is invalid: use .json, .toml, .yaml or .yml")
-    return EnvConfig.from_mapping(data)
+    import yaml
+
+    try:
+        text = path.read_text()
+        if suffix == ".json":
+            data = json.loads(text)
+        elif suffix == ".toml":
+            import tomllib
+
+            data = tomllib.loads(text)
+        else:
+            data = yaml.safe_load(text)
+            data = {} if data is None else data
+    except (OSError, ValueError, yaml.YAMLError) as error:
+        raise ConfigError(f"config file {str(path)!r} is unreadable: {error}") from error
+    if not isinstance(data, Mapping):
+        raise ConfigError(
+            f"config file {str(path)!r} is invalid: its top level is a {type(data).__name__}, "
+            "expected a mapping of overrides"
+        )
+    try:
+        return EnvConfig.from_mapping(data)
+    except ConfigError as error:
+        raise ConfigError(f"config file {str(path)!r}: {error}") from error
 
 
 def overrides_from_text(text: str | None) -> dict[str, Any]:

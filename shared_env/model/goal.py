@@ -9,7 +9,8 @@ operator's intended path.
 The paper requires the goal point to lie in the safe set M_s (outside every hysteresis disc).
 :func:`goal_point` keeps the direction of the extrapolated point as seen from the robot and moves
 it outward along that ray past every hysteresis disc that contains it. Because the ray leaves each
-disc once and never re-enters it, the search ends after at most one exit per obstacle.
+disc once and never re-enters it, the search ends after at most one exit per obstacle; the loop
+is bounded by that count, so no input can keep it running.
 
 The paper asks only for g in M_s. A goal on the boundary of M_h is where a robot tracking the
 field leaves M_h, so it would arrive at the sink while the field is still on, and theta_d_dot
@@ -132,8 +133,10 @@ def push_into_safe_set(
     s = math.hypot(dx, dy)
     ux = dx / s
     uy = dy / s
-    moved = True
-    while moved:
+    # s only grows and the ray leaves each disc once, so n_obstacles passes that move g and one
+    # that confirms it suffice; the bound also ends the search when rounding (discs far larger
+    # than GOAL_MARGIN) would keep g on a disc's boundary.
+    for _ in range(n_obstacles + 1):
         moved = False
         for j in range(n_obstacles):
             cx = obstacles[j, OB_X]
@@ -149,6 +152,8 @@ def push_into_safe_set(
                 disc = half_b * half_b - (bx * bx + by * by - radius * radius)
                 s = -half_b + math.sqrt(max(disc, 0.0)) + GOAL_MARGIN
                 moved = True
+        if not moved:
+            break
     return px + s * ux, py + s * uy
 
 
