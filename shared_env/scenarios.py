@@ -15,8 +15,10 @@ positions below.
 from __future__ import annotations
 
 import math
+import numbers
+import warnings
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 import numpy as np
@@ -37,6 +39,39 @@ PAPER_STARTS: dict[str, tuple[float, float, float]] = {
 #: Distance from Z1 to the obstacle centre along Z1's heading (not given in the paper).
 PAPER_SINGLE_DISTANCE = 2.0
 
+#: Largest |coordinate| (m) of a workspace bound, obstacle centre, start or target (the
+#: observation clamps positions to the same value).
+MAX_COORDINATE = 1e4
+#: Largest obstacle radius, margin or gap (m).
+MAX_RADIUS = 1e3
+#: Most obstacles sampled per episode (the sampler places each clear of all the others).
+MAX_RANDOM_OBSTACLES = 256
+
+
+class ScenarioWarning(UserWarning):
+    """A scenario is valid but probably not what was meant (a target inside an obstacle, an
+    obstacle that lies wholly outside the workspace)."""
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _number(name: str, value: Any, low: float, high: float) -> None:
+    """ValueError naming ``name`` unless ``value`` is a finite number in [low, high]."""
+    if not _is_number(value) or not math.isfinite(value):
+        raise ValueError(f"{name}={value!r} is invalid: must be a finite number")
+    if not low <= value <= high:
+        raise ValueError(f"{name}={value!r} is invalid: must lie in [{low:g}, {high:g}]")
+
+
+def _numbers(name: str, value: Any, size: int, low: float, high: float) -> None:
+    """ValueError unless ``value`` is a tuple of ``size`` finite numbers in [low, high]."""
+    if not isinstance(value, tuple) or len(value) != size:
+        raise ValueError(f"{name}={value!r} is invalid: expected a tuple of {size} numbers")
+    for item in value:
+        _number(name, item, low, high)
+
 
 @dataclass(frozen=True)
 class Obstacle:
@@ -49,11 +84,12 @@ class Obstacle:
     r_h: float = PAPER_R_H
 
     def validate(self, name: str = "obstacle") -> None:
-        """Raise ValueError naming the field when r_o <= 0, r_d <= r_o or r_h <= r_d."""
-        for key in ("x", "y", "r_o", "r_d", "r_h"):
-            value = getattr(self, key)
-            if not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"{name}.{key}={value!r} is invalid: must be a finite number")
+        """Raise ValueError naming the field when a value is not a finite number within
+        :data:`MAX_COORDINATE` / :data:`MAX_RADIUS`, r_o <= 0, r_d <= r_o or r_h <= r_d."""
+        for key in ("x", "y"):
+            _number(f"{name}.{key}", getattr(self, key), -MAX_COORDINATE, MAX_COORDINATE)
+        for key in ("r_o", "r_d", "r_h"):
+            _number(f"{name}.{key}", getattr(self, key), -MAX_RADIUS, MAX_RADIUS)
         if self.r_o <= 0:
             raise ValueError(f"{name}.r_o={self.r_o!r} is invalid: must be > 0")
         if self.r_d <= self.r_o:
@@ -119,29 +155,101 @@ class Scenario:
     description: str = ""
 
     def __post_init__(self) -> None:
+        """Validate every field (ValueError naming the scenario, the field and the value) and
+        warn (:class:`ScenarioWarning`) about a fixed target inside an obstacle or an obstacle
+        wholly outside the workspace."""
+        prefix = f"scenario {self.name!r}: "
+        try:
+            self._validate()
+        except ValueError as error:
+            raise ValueError(prefix + str(error)) from None
+        target = self.target
+        for j, ob in enumerate(self.obstacles):
+            if target is not None and math.dist(target, (ob.x, ob.y)) < ob.r_o:
+                warnings.warn(
+                    f"{prefix}target={target!r} lies inside obstacles[{j}] (d < r_o={ob.r_o!r}): "
+                    "it cannot be reached",
+                    ScenarioWarning,
+                    stacklevel=3,
+                )
+            x_min, x_max, y_min, y_max = self.bounds
+            nearest = (min(max(ob.x, x_min), x_max), min(max(ob.y, y_min), y_max))
+            if math.dist(nearest, (ob.x, ob.y)) >= ob.r_o:
+                warnings.warn(
+                    f"{prefix}obstacles[{j}] at ({ob.x!r}, {ob.y!r}) lies wholly outside "
+                    f"bounds={self.bounds!r}",
+                    ScenarioWarning,
+                    stacklevel=3,
+                )
+
+    def _validate(self) -> None:
+        if not isinstance(self.name, str):
+            raise ValueError(f"name={self.name!r} is invalid: must be a string")
+        if not isinstance(self.description, str):
+            raise ValueError(f"description={self.description!r} is invalid: must be a string")
+        if not isinstance(self.obstacles, tuple) or not all(
+            isinstance(ob, Obstacle) for ob in self.obstacles
+        ):
+            raise ValueError(f"obstacles={self.obstacles!r} is invalid: expected Obstacles")
         for j, obstacle in enumerate(self.obstacles):
-            obstacle.validate(f"scenario {self.name!r}: obstacles[{j}]")
+            obstacle.validate(f"obstacles[{j}]")
+        _numbers("bounds", self.bounds, 4, -MAX_COORDINATE, MAX_COORDINATE)
         x_min, x_max, y_min, y_max = self.bounds
         if not (x_min < x_max and y_min < y_max):
-            raise ValueError(f"scenario {self.name!r}: bounds={self.bounds!r} is invalid")
-        if self.random_obstacles < 0:
             raise ValueError(
-                f"scenario {self.name!r}: random_obstacles={self.random_obstacles!r} must be >= 0"
+                f"bounds={self.bounds!r} is invalid: expected x_min < x_max and y_min < y_max"
             )
+        if (
+            isinstance(self.random_obstacles, bool)
+            or not isinstance(self.random_obstacles, int)
+            or not 0 <= self.random_obstacles <= MAX_RANDOM_OBSTACLES
+        ):
+            raise ValueError(
+                f"random_obstacles={self.random_obstacles!r} is invalid: must be an integer in "
+                f"[0, {MAX_RANDOM_OBSTACLES}]"
+            )
+        _numbers("radius_range", self.radius_range, 2, 0.0, MAX_RADIUS)
         low, high = self.radius_range
         if not 0 < low <= high:
-            raise ValueError(f"scenario {self.name!r}: radius_range={self.radius_range!r} invalid")
+            raise ValueError(
+                f"radius_range={self.radius_range!r} is invalid: expected 0 < min <= max"
+            )
+        for key in ("danger_margin", "hysteresis_margin"):
+            value = getattr(self, key)
+            _number(key, value, 0.0, MAX_RADIUS)
+            if value <= 0:
+                raise ValueError(f"{key}={value!r} is invalid: must be > 0")
+        for key in ("wall_margin", "min_target_distance", "obstacle_gap"):
+            _number(key, getattr(self, key), 0.0, MAX_RADIUS)
         spare = min(x_max - x_min, y_max - y_min) - 2 * self.wall_margin
         if spare <= (2 * high if self.random_obstacles else 0.0):
             raise ValueError(
-                f"scenario {self.name!r}: bounds={self.bounds!r} leave no room inside "
-                f"wall_margin={self.wall_margin!r}"
+                f"bounds={self.bounds!r} leave no room inside wall_margin={self.wall_margin!r}"
             )
-        if self.danger_margin <= 0 or self.hysteresis_margin <= 0:
-            raise ValueError(
-                f"scenario {self.name!r}: danger_margin={self.danger_margin!r} and "
-                f"hysteresis_margin={self.hysteresis_margin!r} must be > 0"
-            )
+        if self.start is not None:
+            self._check_pose("start", self.start)
+        if self.target is not None:
+            self._check_point("target", self.target)
+        if not isinstance(self.named_starts, tuple):
+            raise ValueError(f"named_starts={self.named_starts!r} is invalid: expected a tuple")
+        for entry in self.named_starts:
+            if not (isinstance(entry, tuple) and len(entry) == 2 and isinstance(entry[0], str)):
+                raise ValueError(
+                    f"named_starts entry {entry!r} is invalid: expected (name, (x, y, theta))"
+                )
+            self._check_pose(f"named_starts[{entry[0]!r}]", entry[1])
+
+    def _check_point(self, name: str, point: Any) -> None:
+        """ValueError unless ``point`` is a finite (x, y) inside the workspace."""
+        _numbers(name, point, 2, -MAX_COORDINATE, MAX_COORDINATE)
+        x_min, x_max, y_min, y_max = self.bounds
+        if not (x_min <= point[0] <= x_max and y_min <= point[1] <= y_max):
+            raise ValueError(f"{name}={point!r} is invalid: it lies outside bounds={self.bounds!r}")
+
+    def _check_pose(self, name: str, pose: Any) -> None:
+        """ValueError unless ``pose`` is a finite (x, y, theta) with (x, y) in the workspace."""
+        _numbers(name, pose, 3, -MAX_COORDINATE, MAX_COORDINATE)
+        self._check_point(name, pose[:2])
 
     @property
     def max_obstacles(self) -> int:
@@ -164,8 +272,8 @@ class Scenario:
                     f"named starts are {sorted(names)}"
                 )
             return names[start]
-        values = tuple(float(v) for v in np.asarray(start, dtype=float).ravel())
-        if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        values = _float_tuple(start)
+        if values is None or len(values) != 3 or not all(math.isfinite(v) for v in values):
             raise ValueError(f"start={start!r} is invalid: expected finite (x, y, theta)")
         return values  # type: ignore[return-value]
 
@@ -193,6 +301,10 @@ class Scenario:
         """
         start_pose = self.resolve_start(start) if start is not None else self.start
         target_point = _as_point(target, "target") if target is not None else self.target
+        if start is not None and start_pose is not None:
+            self._check_pose("start", start_pose)
+        if target is not None:
+            self._check_point("target", target_point)
         spec_row[:] = 0.0
         spec_row[K.SP_XMIN : K.SP_YMAX + 1] = self.bounds
         spec_row[K.SP_WALL] = self.wall_margin
@@ -279,9 +391,20 @@ def raise_for_status(status: int, scenario: Scenario, spec_row: np.ndarray) -> N
     )
 
 
+def _float_tuple(value: Any) -> tuple[float, ...] | None:
+    """The real numbers in ``value`` as floats, or None if it holds anything else."""
+    try:
+        array = np.asarray(value)
+    except (TypeError, ValueError):
+        return None
+    if array.dtype.kind not in "iuf" or array.ndim > 1:
+        return None
+    return tuple(float(v) for v in array.astype(np.float64).ravel())
+
+
 def _as_point(value: Any, name: str) -> tuple[float, float]:
-    values = tuple(float(v) for v in np.asarray(value, dtype=float).ravel())
-    if len(values) != 2 or not all(math.isfinite(v) for v in values):
+    values = _float_tuple(value)
+    if values is None or len(values) != 2 or not all(math.isfinite(v) for v in values):
         raise ValueError(f"{name}={value!r} is invalid: expected finite (x, y)")
     return values  # type: ignore[return-value]
 
@@ -388,14 +511,44 @@ def make_scenario(name: str | Scenario, **kwargs: Any) -> Scenario:
 
 
 def scenario_from_mapping(data: Mapping[str, Any]) -> Scenario:
-    """Inverse of :meth:`Scenario.to_dict`."""
+    """Inverse of :meth:`Scenario.to_dict`; ValueError naming what is wrong in ``data``."""
+    if not isinstance(data, Mapping):
+        raise ValueError(f"scenario={data!r} is invalid: expected a mapping of its fields")
+    known = {f.name for f in fields(Scenario)}
+    unknown = sorted(str(key) for key in data if key not in known)
+    if unknown:
+        raise ValueError(f"scenario keys {unknown} are invalid: known keys are {sorted(known)}")
+    if "name" not in data:
+        raise ValueError("scenario is invalid: it has no 'name'")
     data = dict(data)
-    data["obstacles"] = tuple(Obstacle(**ob) for ob in data.get("obstacles", ()))
-    for key in ("bounds", "radius_range"):
+    obstacles = data.get("obstacles", ())
+    if not isinstance(obstacles, (list, tuple)):
+        raise ValueError(f"scenario obstacles={obstacles!r} is invalid: expected a list")
+    rows = []
+    obstacle_keys = {f.name for f in fields(Obstacle)}
+    for j, ob in enumerate(obstacles):
+        if not isinstance(ob, Mapping) or not set(ob) <= obstacle_keys or not {"x", "y"} <= set(ob):
+            raise ValueError(
+                f"scenario obstacles[{j}]={ob!r} is invalid: expected a mapping of "
+                f"{sorted(obstacle_keys)}"
+            )
+        rows.append(Obstacle(**ob))
+    data["obstacles"] = tuple(rows)
+    for key in ("bounds", "radius_range", "start", "target"):
+        value = data.get(key)
+        if value is None and key in ("start", "target"):
+            continue
         if key in data:
-            data[key] = tuple(data[key])
-    for key in ("start", "target"):
-        if data.get(key) is not None:
-            data[key] = tuple(data[key])
-    data["named_starts"] = tuple((n, tuple(p)) for n, p in data.get("named_starts", ()))
+            if not isinstance(value, (list, tuple)):
+                raise ValueError(f"scenario {key}={value!r} is invalid: expected a list")
+            data[key] = tuple(value)
+    named = data.get("named_starts", ())
+    if not isinstance(named, (list, tuple)) or not all(
+        isinstance(entry, (list, tuple)) and len(entry) == 2 and isinstance(entry[1], (list, tuple))
+        for entry in named
+    ):
+        raise ValueError(
+            f"scenario named_starts={named!r} is invalid: expected [name, [x, y, theta]] pairs"
+        )
+    data["named_starts"] = tuple((entry[0], tuple(entry[1])) for entry in named)
     return Scenario(**data)
