@@ -40,7 +40,7 @@ from shared_env.config import EnvConfig
 from shared_env.filters import SafetyFilter
 from shared_env.scenarios import Scenario
 from shared_env.sim import kernel as K
-from shared_env.sim.state import validate_actions
+from shared_env.sim.actions import validate_actions
 from shared_env.vector import SharedControlVectorEnv
 
 #: A reference operator's actions for a batch: (obs (N, d), info) -> (N,).

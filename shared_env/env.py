@@ -16,7 +16,8 @@ from shared_env.filters.compiled import CompiledFilter
 from shared_env.model.theory import check_guarantees, enforce_guarantees
 from shared_env.scenarios import Episode, Scenario, make_scenario
 from shared_env.sim import kernel as K
-from shared_env.sim.state import KernelState, validate_action
+from shared_env.sim.actions import validate_action
+from shared_env.sim.state import KernelState
 
 RewardFn = Callable[[dict[str, Any]], float]
 

@@ -24,7 +24,8 @@ from shared_env.filters import SafetyFilter, make_filter
 from shared_env.filters.compiled import CompiledFilter
 from shared_env.scenarios import Scenario, make_scenario
 from shared_env.sim import kernel as K
-from shared_env.sim.state import KernelState, validate_actions
+from shared_env.sim.actions import validate_actions
+from shared_env.sim.state import KernelState
 
 #: Batch size from which the default is to step envs on several threads.
 PARALLEL_MIN_ENVS = 256

@@ -20,6 +20,7 @@ from shared_env.filters.compiled import CompiledFilter
 from shared_env.model.allocation import ZONE_NAMES
 from shared_env.scenarios import Episode, Scenario, episode_from_arrays, raise_for_status
 from shared_env.sim import kernel as K
+from shared_env.sim.actions import validate_action, validate_actions  # noqa: F401
 
 _ZONE_ARRAY = np.array(ZONE_NAMES)
 
@@ -59,36 +60,6 @@ REWARD_COLUMNS: dict[str, int] = {
     "closing": K.O_R_CLOSING,
 }
 _ZONE_CODES = {name: code for code, name in enumerate(ZONE_NAMES)}
-
-
-def validate_action(action: Any) -> float:
-    """The joystick deflection as a float; ValueError naming the action if NaN/inf or misshaped.
-
-    Accepted: a scalar or an array of shape (1,). Values outside [-1, 1] are clipped by the
-    kernel (documented in the env).
-    """
-    if isinstance(action, np.ndarray) and action.shape == (1,):
-        value = float(action[0])
-    else:
-        array = np.asarray(action, dtype=np.float64)
-        if array.shape not in ((), (1,)):
-            raise ValueError(f"action shape {array.shape} is invalid: expected (1,)")
-        value = float(array.reshape(-1)[0])
-    if not math.isfinite(value):
-        raise ValueError(f"action={value!r} is invalid: must be finite")
-    return value
-
-
-def validate_actions(actions: Any, n_envs: int) -> np.ndarray:
-    """Batched actions as float64 (N,); ValueError naming the field if NaN/inf or misshaped."""
-    array = np.asarray(actions, dtype=np.float64)
-    if array.shape not in ((n_envs,), (n_envs, 1)):
-        raise ValueError(f"actions shape {array.shape} is invalid: expected ({n_envs}, 1)")
-    array = array.reshape(n_envs)
-    if not np.isfinite(array).all():
-        bad = int(np.flatnonzero(~np.isfinite(array))[0])
-        raise ValueError(f"actions[{bad}]={array[bad]!r} is invalid: must be finite")
-    return array
 
 
 class KernelState:
