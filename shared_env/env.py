@@ -144,7 +144,9 @@ class SharedControlEnv(gym.Env):
 
     Terminated on collision (d < r_o for some obstacle anywhere along the step's arc), on reaching
     the target (distance < ``target_radius``) or on leaving the workspace. Truncated after
-    ``max_steps`` steps (default 1200, 60 s at dt = 0.05 s).
+    ``max_steps`` steps (default 1200, 60 s at dt = 0.05 s). A ``step()`` after the episode ended
+    without ``reset()`` warns once (as gymnasium's PassiveEnvChecker does) and moves the robot on;
+    ``step()`` or ``render()`` before the first ``reset()`` raises ``RuntimeError``.
 
     ## Info
 
@@ -209,6 +211,7 @@ class SharedControlEnv(gym.Env):
         low, high = observation_bounds(self.config.obstacles_observed)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.episode: Episode | None = None
+        self._ended = self._warned_after_end = False
         self._seeded = False
         self._renderer: Any = None
 
@@ -232,6 +235,7 @@ class SharedControlEnv(gym.Env):
             )
         self.state.reset(0, start, target)
         self.episode = self.state.episode(0)
+        self._ended = self._warned_after_end = False
         if self.render_mode is not None:
             self._ensure_renderer().reset(self)
             if self.render_mode == "human":
@@ -241,12 +245,16 @@ class SharedControlEnv(gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self.episode is None:
             raise RuntimeError("SharedControl-v0: call reset() before step()")
+        if self._ended and not self._warned_after_end:
+            self._warned_after_end = True
+            gym.logger.warn("SharedControl-v0: step() after the episode ended; call reset() first")
         self.state.step_one(0, validate_action(action))
         out = self.state.outputs[0]
         info = self.state.info(0)
         reward = (
             float(self.reward_fn(info)) if self.reward_fn is not None else float(out[K.O_REWARD])
         )
+        self._ended = bool(out[K.O_TERMINATED]) or bool(out[K.O_TRUNCATED])
         if self._renderer is not None:
             self._renderer.record(self, info)
         if self.render_mode == "human":
@@ -263,6 +271,8 @@ class SharedControlEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("SharedControl-v0: render() called with render_mode=None")
             return None
+        if self.episode is None:
+            raise RuntimeError("SharedControl-v0: call reset() before render()")
         return self._ensure_renderer().render(self)
 
     def _ensure_renderer(self) -> Any:

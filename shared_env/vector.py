@@ -75,8 +75,10 @@ class SharedControlVectorEnv(VectorEnv):
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         parallel: bool | None = None,
     ) -> None:
-        if not isinstance(num_envs, int) or num_envs < 1:
+        integer = isinstance(num_envs, (int, np.integer)) and not isinstance(num_envs, bool)
+        if not integer or num_envs < 1:
             raise ValueError(f"num_envs={num_envs!r} is invalid: must be an integer >= 1")
+        num_envs = int(num_envs)
         if render_mode is not None:
             raise ValueError(
                 f"render_mode={render_mode!r} is invalid for the vector env: render a single env"
@@ -123,6 +125,8 @@ class SharedControlVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset all envs, or those in ``options["reset_mask"]``; env i gets seed ``seed + i``.
 
+        The first reset resets every env (none has an episode yet), whatever the mask.
+
         Options (applied to every env reset): ``scenario`` (kept for later episodes), ``start``
         and ``target`` (this episode only), ``reset_mask``.
         """
@@ -132,6 +136,8 @@ class SharedControlVectorEnv(VectorEnv):
             raise ValueError(
                 f"reset_mask shape {mask.shape} is invalid: expected ({self.num_envs},)"
             )
+        if not self._started:  # the first reset starts every env, whatever the mask
+            mask = np.ones(self.num_envs, dtype=bool)
         scenario = make_scenario(options.pop("scenario")) if "scenario" in options else None
         start = options.pop("start", None)
         target = options.pop("target", None)
