@@ -232,7 +232,10 @@ def run_replay(args: argparse.Namespace) -> int:
     path = Path(args.replay)
     if not path.exists():
         raise SystemExit(f"--replay={args.replay!r} is invalid: no such file")
-    session = Session.load(path)
+    try:
+        session = Session.load(path)
+    except ValueError as error:
+        raise SystemExit(f"--replay={args.replay!r} is invalid: {error}") from error
     out = Path(args.out or DEFAULT_REPLAY_OUT)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", shared_env.GuaranteeWarning)

@@ -1,8 +1,9 @@
 """Recorded sessions: everything needed to play an episode back exactly, and the playback.
 
 A :class:`Session` holds the scenario, the filter's name, the full configuration, the seed and
-every step of an episode (the recorded info values, the pose reached and the action sent, see
-:data:`shared_env.analysis.rollout.RECORDED_KEYS`), plus free-form metadata. It is saved as one
+every step of an episode (the recorded info values, the pose reached, the action sent and the
+outcome flags, see :data:`shared_env.analysis.rollout.RECORDED_KEYS` and :data:`OUTCOME_KEYS`),
+plus free-form metadata. It is saved as one
 JSON file
 (floats written with ``repr``, so they read back bit for bit) with a CSV of the steps next to it.
 
@@ -30,6 +31,14 @@ from shared_env.scenarios import Scenario, scenario_from_mapping
 
 #: Identifies the file layout.
 SESSION_FORMAT = "shared_env.analysis.session/1"
+#: The pose reached, recorded at every step.
+POSE_KEYS = ("x", "y", "theta")
+#: How the episode ended, recorded at every step (True only at the last one).
+OUTCOME_KEYS = ("collision", "success", "out_of_bounds")
+
+
+def _is_finite_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 @dataclass
@@ -53,17 +62,42 @@ class Session:
     meta: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.filter not in FILTERS:
+        """Check every field before anything is built or run: ValueError (or ConfigError)
+        naming the field and the value; the scenario and the configuration are built once here,
+        so an absurd value is refused at load time, never by a hang or a huge allocation."""
+        if not isinstance(self.filter, str) or self.filter not in FILTERS:
             raise ValueError(
                 f"filter={self.filter!r} is invalid for a session: use a built-in filter name "
                 f"from {sorted(FILTERS)}"
             )
-        if not isinstance(self.seed, int):
-            raise ValueError(f"seed={self.seed!r} is invalid: must be an integer")
+        if (
+            not isinstance(self.seed, int)
+            or isinstance(self.seed, bool)
+            or not 0 <= self.seed < 2**63
+        ):
+            raise ValueError(f"seed={self.seed!r} is invalid: must be an integer in [0, 2**63)")
+        for name in ("scenario", "config", "meta"):
+            if not isinstance(getattr(self, name), dict):
+                raise ValueError(f"{name}={getattr(self, name)!r} is invalid: must be a mapping")
+        if not isinstance(self.steps, list):
+            raise ValueError(f"steps={self.steps!r} is invalid: must be a list of step records")
+        max_steps = self.make_config().max_steps
+        self.make_scenario()
+        if len(self.steps) > max_steps:
+            raise ValueError(
+                f"steps has {len(self.steps)} records: more than max_steps={max_steps} of the "
+                "session's configuration"
+            )
         for k, row in enumerate(self.steps):
-            action = row.get("action")
-            if not isinstance(action, (int, float)) or not math.isfinite(action):
-                raise ValueError(f"steps[{k}].action={action!r} is invalid: must be finite")
+            if not isinstance(row, dict):
+                raise ValueError(f"steps[{k}]={row!r} is invalid: must be a mapping")
+            for key in ("action", *POSE_KEYS):
+                value = row.get(key)
+                if not _is_finite_number(value):
+                    raise ValueError(f"steps[{k}].{key}={value!r} is invalid: must be finite")
+            for key in OUTCOME_KEYS:
+                if key in row and not isinstance(row[key], bool):
+                    raise ValueError(f"steps[{k}].{key}={row[key]!r} is invalid: must be a bool")
 
     @classmethod
     def from_trajectory(
@@ -74,14 +108,23 @@ class Session:
         seed: int,
         meta: dict[str, Any] | None = None,
     ) -> Session:
-        """The session of an episode recorded in ``env`` (reset with ``seed``)."""
+        """The session of an episode recorded in ``env`` (reset with ``seed``).
+
+        Each step also records the outcome flags (``collision``, ``success``,
+        ``out_of_bounds``): False before the last step, the episode's outcome at the last.
+        """
         base = env.unwrapped
+        steps = [dict(row) for row in trajectory.records]
+        for k, row in enumerate(steps):
+            last = k == len(steps) - 1
+            for key in OUTCOME_KEYS:
+                row[key] = bool(trajectory.last_info.get(key, False)) if last else False
         return cls(
             scenario=base.scenario.to_dict(),
             filter=filter_name,
             config=base.config.to_dict(),
             seed=int(seed),
-            steps=[dict(row) for row in trajectory.records],
+            steps=steps,
             meta=dict(meta or {}),
         )
 
@@ -113,6 +156,8 @@ class Session:
         path = Path(path)
         try:
             data = json.loads(path.read_text())
+        except (OSError, UnicodeDecodeError) as error:
+            raise ValueError(f"session file {str(path)!r} is unreadable: {error}") from error
         except json.JSONDecodeError as error:
             raise ValueError(f"session file {str(path)!r} is invalid JSON: {error}") from error
         if not isinstance(data, dict) or data.get("format") != SESSION_FORMAT:
@@ -124,14 +169,17 @@ class Session:
         missing = [k for k in ("scenario", "filter", "config", "seed", "steps") if k not in data]
         if missing:
             raise ValueError(f"session file {str(path)!r} is invalid: missing {missing}")
-        return cls(
-            scenario=data["scenario"],
-            filter=data["filter"],
-            config=data["config"],
-            seed=data["seed"],
-            steps=data["steps"],
-            meta=data.get("meta", {}),
-        )
+        try:
+            return cls(
+                scenario=data["scenario"],
+                filter=data["filter"],
+                config=data["config"],
+                seed=data["seed"],
+                steps=data["steps"],
+                meta=data.get("meta", {}),
+            )
+        except ValueError as error:
+            raise type(error)(f"session file {str(path)!r}: {error}") from error
 
     # --- playback ---------------------------------------------------------------------------
     @property
@@ -168,7 +216,7 @@ class ActionReplay:
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         if self.index >= self.actions.size:
             raise ValueError(f"replay ran past the {self.actions.size} recorded actions")
-        action = np.array([self.actions[self.index]], dtype=np.float32)
+        action = np.array([self.actions[self.index]], dtype=np.float64)
         self.index += 1
         return action
 
@@ -202,20 +250,19 @@ def replay(session: Session, env: Any = None) -> ReplayResult:
     env = env if env is not None else session.make_env()
     steps = len(session.steps)
     trajectory = run_episode(env, ActionReplay(session.actions), seed=session.seed, max_steps=steps)
-    recorded = np.asarray([[r["x"], r["y"], r["theta"]] for r in session.steps], dtype=np.float64)
-    replayed = np.asarray(
-        [[r["x"], r["y"], r["theta"]] for r in trajectory.records], dtype=np.float64
-    )
+    recorded = np.asarray([[r[k] for k in POSE_KEYS] for r in session.steps], dtype=np.float64)
+    replayed = np.asarray([[r[k] for k in POSE_KEYS] for r in trajectory.records], dtype=np.float64)
     n = min(len(recorded), len(replayed))
     errors = np.abs(recorded[:n] - replayed[:n]).max(axis=1) if n else np.zeros(0)
     max_error = float(errors.max()) if n else 0.0
     differing = np.flatnonzero(errors != 0.0)
     first = int(differing[0]) if differing.size else None
     same_length = len(recorded) == len(replayed)
+    # Sessions saved before the outcome flags were recorded carry none: only poses are compared.
     same_outcome = all(
-        bool(session.steps[-1].get(key, False)) == bool(trajectory.last_info.get(key, False))
-        for key in ("collision", "success", "out_of_bounds")
-        if steps
+        bool(session.steps[-1][key]) == bool(trajectory.last_info.get(key, False))
+        for key in OUTCOME_KEYS
+        if steps and key in session.steps[-1]
     )
     matches = same_length and first is None and same_outcome
     if matches:
