@@ -45,6 +45,11 @@ class ConfigError(ValueError):
 #: Physical ranges of the configuration. They are wide (far beyond any robot this models) and
 #: exist so that no value can overflow the kernel's arithmetic, exhaust memory or stall a loop.
 MIN_DT = 1e-4  # s
+#: Least value of the fields that must be > 0 (speeds, U_h, gains, eps, horizons, radii):
+#: smaller ones vanish in the divisions of the theory (Eq. 23-28) and of the controller.
+MIN_POSITIVE = 1e-6
+#: alpha of Eq. (12) lies in [MIN_ALPHA, 1 - MIN_ALPHA] (0 < alpha < 1, Lemma 1).
+MIN_ALPHA = 1e-3
 MAX_DT = 1.0  # s
 MAX_SPEED = 10.0  # m/s
 MAX_RATE = 1e3  # rad/s (U_h, omega_max, singular_perturbation)
@@ -73,16 +78,10 @@ def _finite(name: str, value: float) -> None:
     _require(_is_number(value) and math.isfinite(value), name, value, "must be a finite number")
 
 
-def _in_range(name: str, value: float, low: float, high: float, low_open: bool = False) -> None:
-    """A finite number in [low, high] ((low, high] with ``low_open``); ConfigError otherwise."""
+def _in_range(name: str, value: float, low: float, high: float) -> None:
+    """A finite number in [low, high]; ConfigError otherwise."""
     _finite(name, value)
-    above = value > low if low_open else value >= low
-    _require(
-        above and value <= high,
-        name,
-        value,
-        f"must lie in {'(' if low_open else '['}{low:g}, {high:g}]",
-    )
+    _require(low <= value <= high, name, value, f"must lie in [{low:g}, {high:g}]")
 
 
 def _integer(name: str, value: Any, low: int, high: int) -> None:
@@ -120,9 +119,9 @@ class RobotConfig:
     radius: float = 0.0
 
     def __post_init__(self) -> None:
-        _in_range("robot.v", self.v, 0.0, MAX_SPEED, low_open=True)
+        _in_range("robot.v", self.v, MIN_POSITIVE, MAX_SPEED)
         if self.v_max is not None:
-            _in_range("robot.v_max", self.v_max, 0.0, MAX_SPEED, low_open=True)
+            _in_range("robot.v_max", self.v_max, MIN_POSITIVE, MAX_SPEED)
             _require(self.v_max >= self.v, "robot.v_max", self.v_max, f"must be >= v={self.v}")
         _in_range("robot.speed_noise", self.speed_noise, 0.0, MAX_SPEED)
         _in_range("robot.actuator_tau", self.actuator_tau, 0.0, MAX_TIME_CONSTANT)
@@ -132,11 +131,11 @@ class RobotConfig:
         _require(
             _is_number(self.omega_max)
             and not math.isnan(self.omega_max)
-            and self.omega_max > 0
+            and self.omega_max >= MIN_POSITIVE
             and (math.isinf(self.omega_max) or self.omega_max <= MAX_RATE),
             "robot.omega_max",
             self.omega_max,
-            f"must be a number in (0, {MAX_RATE:g}] or inf for no limit",
+            f"must be a number in [{MIN_POSITIVE:g}, {MAX_RATE:g}] or inf for no limit",
         )
 
     @property
@@ -182,16 +181,15 @@ class ControllerConfig:
     singular_band: float = 0.02
 
     def __post_init__(self) -> None:
-        _in_range("controller.k_a1", self.k_a1, 0.0, MAX_GAIN, low_open=True)
+        _in_range("controller.k_a1", self.k_a1, MIN_POSITIVE, MAX_GAIN)
         _in_range("controller.k_a2", self.k_a2, 0.0, MAX_GAIN)
-        _finite("controller.alpha", self.alpha)
-        _require(0 < self.alpha < 1, "controller.alpha", self.alpha, "must satisfy 0 < alpha < 1")
+        _in_range("controller.alpha", self.alpha, MIN_ALPHA, 1.0 - MIN_ALPHA)
         for name in ("beta", "gamma"):
-            _in_range(f"controller.{name}", getattr(self, name), 0.0, MAX_GAIN, low_open=True)
-        _in_range("controller.eps", self.eps, 0.0, MAX_EPS, low_open=True)
+            _in_range(f"controller.{name}", getattr(self, name), MIN_POSITIVE, MAX_GAIN)
+        _in_range("controller.eps", self.eps, MIN_POSITIVE, MAX_EPS)
         _integer("controller.history", self.history, 2, MAX_HISTORY)
         _integer("controller.goal_degree", self.goal_degree, 1, 3)
-        _in_range("controller.goal_horizon", self.goal_horizon, 0.0, MAX_TIME, low_open=True)
+        _in_range("controller.goal_horizon", self.goal_horizon, MIN_POSITIVE, MAX_TIME)
         _in_range("controller.goal_clearance", self.goal_clearance, 0.0, MAX_DISTANCE)
         _in_range("controller.singular_perturbation", self.singular_perturbation, 0.0, MAX_RATE)
         _in_range("controller.singular_band", self.singular_band, 0.0, MAX_DISTANCE)
@@ -281,9 +279,9 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         _in_range("dt", self.dt, MIN_DT, MAX_DT)
-        _in_range("U_h", self.U_h, 0.0, MAX_RATE, low_open=True)
+        _in_range("U_h", self.U_h, MIN_POSITIVE, MAX_RATE)
         _integer("max_steps", self.max_steps, 1, MAX_STEPS)
-        _in_range("target_radius", self.target_radius, 0.0, MAX_DISTANCE, low_open=True)
+        _in_range("target_radius", self.target_radius, MIN_POSITIVE, MAX_DISTANCE)
         _integer("obstacles_observed", self.obstacles_observed, 0, MAX_OBSTACLES_OBSERVED)
         _require(
             isinstance(self.guarantees, str) and self.guarantees in ("warn", "raise", "ignore"),

@@ -44,8 +44,12 @@ PAPER_SINGLE_DISTANCE = 2.0
 MAX_COORDINATE = 1e4
 #: Largest obstacle radius, margin or gap (m).
 MAX_RADIUS = 1e3
+#: Least obstacle radius and least width (m) of the danger and hysteresis bands r_d - r_o and
+#: r_h - r_d: narrower bands vanish in rounding once the robot radius is added, and the theory's
+#: bounds (Eq. 28) divide by them.
+MIN_BAND = 1e-3
 #: Most obstacles sampled per episode (the sampler places each clear of all the others).
-MAX_RANDOM_OBSTACLES = 256
+MAX_RANDOM_OBSTACLES = 100
 
 
 class ScenarioWarning(UserWarning):
@@ -90,12 +94,18 @@ class Obstacle:
             _number(f"{name}.{key}", getattr(self, key), -MAX_COORDINATE, MAX_COORDINATE)
         for key in ("r_o", "r_d", "r_h"):
             _number(f"{name}.{key}", getattr(self, key), -MAX_RADIUS, MAX_RADIUS)
-        if self.r_o <= 0:
-            raise ValueError(f"{name}.r_o={self.r_o!r} is invalid: must be > 0")
-        if self.r_d <= self.r_o:
-            raise ValueError(f"{name}.r_d={self.r_d!r} is invalid: must be > r_o={self.r_o!r}")
-        if self.r_h <= self.r_d:
-            raise ValueError(f"{name}.r_h={self.r_h!r} is invalid: must be > r_d={self.r_d!r}")
+        if self.r_o < MIN_BAND:
+            raise ValueError(f"{name}.r_o={self.r_o!r} is invalid: must be >= {MIN_BAND:g}")
+        if self.r_d < self.r_o + MIN_BAND:
+            raise ValueError(
+                f"{name}.r_d={self.r_d!r} is invalid: must be > r_o={self.r_o!r} "
+                f"(by at least {MIN_BAND:g})"
+            )
+        if self.r_h < self.r_d + MIN_BAND:
+            raise ValueError(
+                f"{name}.r_h={self.r_h!r} is invalid: must be > r_d={self.r_d!r} "
+                f"(by at least {MIN_BAND:g})"
+            )
 
     def as_row(self, robot_radius: float = 0.0) -> list[float]:
         """Kernel row (x, y, r_o, r_d, r_h) with the robot radius added to the three radii."""
@@ -210,15 +220,16 @@ class Scenario:
             )
         _numbers("radius_range", self.radius_range, 2, 0.0, MAX_RADIUS)
         low, high = self.radius_range
-        if not 0 < low <= high:
+        if not MIN_BAND <= low <= high:
             raise ValueError(
-                f"radius_range={self.radius_range!r} is invalid: expected 0 < min <= max"
+                f"radius_range={self.radius_range!r} is invalid: "
+                f"expected {MIN_BAND:g} <= min <= max"
             )
         for key in ("danger_margin", "hysteresis_margin"):
             value = getattr(self, key)
             _number(key, value, 0.0, MAX_RADIUS)
-            if value <= 0:
-                raise ValueError(f"{key}={value!r} is invalid: must be > 0")
+            if value < MIN_BAND:
+                raise ValueError(f"{key}={value!r} is invalid: must be >= {MIN_BAND:g}")
         for key in ("wall_margin", "min_target_distance", "obstacle_gap"):
             _number(key, getattr(self, key), 0.0, MAX_RADIUS)
         spare = min(x_max - x_min, y_max - y_min) - 2 * self.wall_margin
