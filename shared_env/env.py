@@ -99,8 +99,8 @@ class SharedControlEnv(gym.Env):
     ## Action Space
 
     ``Box(-1, 1, (1,), float32)``: the joystick deflection a; ``u_h = U_h * a`` (rad/s, positive
-    counter-clockwise). Values outside [-1, 1] are clipped to it; NaN, inf or a shape other than
-    (1,) raise ``ValueError``.
+    counter-clockwise). Values outside [-1, 1] are clipped to it; NaN, inf, a shape other than
+    (1,) and anything but real numbers (None, strings, bytes, complex, bool) raise ``ValueError``.
 
     ## Observation Space
 
