@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from script_loading import load_script
 
@@ -100,3 +102,23 @@ def test_config_option_is_checked_up_front(script, capsys, tmp_path):
     argv = (["cooperative"] if script == "train_operator" else []) + ["--config", str(bad)]
     line = _parse_error(script, argv, capsys)
     assert "dt=-1" in line
+
+
+def test_train_leaves_no_partial_file_when_saving_fails(tmp_path, monkeypatch):
+    pytest.importorskip("stable_baselines3")
+    import agents.training as training
+
+    def failing_save(self, path, *args, **kwargs):
+        Path(path).write_bytes(b"half a model")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(training.PPO, "save", failing_save)
+    spec = training.TrainSpec(
+        kind="cooperative",
+        total_steps=8,
+        num_envs=1,
+        ppo={"n_steps": 8, "batch_size": 8, "n_epochs": 1},
+    )
+    with pytest.raises(OSError, match="disk full"):
+        training.train(spec, tmp_path, "tiny", progress=False)
+    assert list(tmp_path.iterdir()) == []
