@@ -52,11 +52,6 @@ def resolve_reward(
     raise ValueError(f"reward={reward!r} is invalid: 'operator', 'adversary' or a callable")
 
 
-def observation_bounds(k_obstacles: int) -> tuple[np.ndarray, np.ndarray]:
-    """Low and high of the observation Box (see the index table of SharedControlEnv)."""
-    return ObservationSpec(k_obstacles).bounds()
-
-
 def check_filter_guarantees(
     config: EnvConfig, safety_filter: SafetyFilter, scenario: Scenario, context: str
 ) -> None:

@@ -12,8 +12,9 @@ from shared_env.assembly import RewardFn, assemble
 from shared_env.config import EnvConfig
 from shared_env.filters import SafetyFilter
 from shared_env.scenarios import Episode, Scenario, make_scenario
+from shared_env.sim.actions import validate_action
 from shared_env.sim.layout import O, ObservationSpec
-from shared_env.sim.state import KernelState, validate_action
+from shared_env.sim.state import KernelState
 
 
 class SharedControlEnv(gym.Env):
@@ -38,8 +39,8 @@ class SharedControlEnv(gym.Env):
     ## Action Space
 
     ``Box(-1, 1, (1,), float32)``: the joystick deflection a; ``u_h = U_h * a`` (rad/s, positive
-    counter-clockwise). Values outside [-1, 1] are clipped to it; NaN, inf or a shape other than
-    (1,) raise ``ValueError``.
+    counter-clockwise). Values outside [-1, 1] are clipped to it; NaN, inf, a shape other than
+    (1,) and anything but real numbers (None, strings, bytes, complex, bool) raise ``ValueError``.
 
     ## Observation Space
 
@@ -83,7 +84,9 @@ class SharedControlEnv(gym.Env):
 
     Terminated on collision (d < r_o for some obstacle anywhere along the step's arc), on reaching
     the target (distance < ``target_radius``) or on leaving the workspace. Truncated after
-    ``max_steps`` steps (default 1200, 60 s at dt = 0.05 s).
+    ``max_steps`` steps (default 1200, 60 s at dt = 0.05 s). A ``step()`` after the episode ended
+    without ``reset()`` warns once (as gymnasium's PassiveEnvChecker does) and moves the robot on;
+    ``step()`` or ``render()`` before the first ``reset()`` raises ``RuntimeError``.
 
     ## Info
 
@@ -148,6 +151,7 @@ class SharedControlEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.config.dt}
         self.state = KernelState(1, self.config, self.safety_filter, self.scenario)
         self.episode: Episode | None = None
+        self._ended = self._warned_after_end = False
         self._seeded = False
         self._renderer: Any = None
 
@@ -171,6 +175,7 @@ class SharedControlEnv(gym.Env):
             )
         self.state.reset(0, start, target)
         self.episode = self.state.episode(0)
+        self._ended = self._warned_after_end = False
         if self.render_mode is not None:
             self._ensure_renderer().reset(self)
             if self.render_mode == "human":
@@ -180,10 +185,14 @@ class SharedControlEnv(gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self.episode is None:
             raise RuntimeError("SharedControl-v0: call reset() before step()")
+        if self._ended and not self._warned_after_end:
+            self._warned_after_end = True
+            gym.logger.warn("SharedControl-v0: step() after the episode ended; call reset() first")
         self.state.step_one(0, validate_action(action))
         out = self.state.outputs[0]
         info = self.state.info(0)
         reward = float(self.reward_fn(info)) if self.reward_fn is not None else float(out[O.REWARD])
+        self._ended = bool(out[O.TERMINATED]) or bool(out[O.TRUNCATED])
         if self._renderer is not None:
             self._renderer.record(self, info)
         if self.render_mode == "human":
@@ -200,6 +209,8 @@ class SharedControlEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("SharedControl-v0: render() called with render_mode=None")
             return None
+        if self.episode is None:
+            raise RuntimeError("SharedControl-v0: call reset() before render()")
         return self._ensure_renderer().render(self)
 
     def _ensure_renderer(self) -> Any:

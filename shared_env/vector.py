@@ -15,8 +15,9 @@ from shared_env.assembly import RewardFn, assemble
 from shared_env.config import EnvConfig
 from shared_env.filters import SafetyFilter
 from shared_env.scenarios import Scenario, make_scenario
+from shared_env.sim.actions import validate_actions
 from shared_env.sim.layout import O, ObservationSpec
-from shared_env.sim.state import KernelState, validate_actions
+from shared_env.sim.state import KernelState
 
 #: Batch size from which the default is to step envs on several threads.
 PARALLEL_MIN_ENVS = 256
@@ -66,8 +67,10 @@ class SharedControlVectorEnv(VectorEnv):
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         parallel: bool | None = None,
     ) -> None:
-        if not isinstance(num_envs, int) or num_envs < 1:
+        integer = isinstance(num_envs, (int, np.integer)) and not isinstance(num_envs, bool)
+        if not integer or num_envs < 1:
             raise ValueError(f"num_envs={num_envs!r} is invalid: must be an integer >= 1")
+        num_envs = int(num_envs)
         if render_mode is not None:
             raise ValueError(
                 f"render_mode={render_mode!r} is invalid for the vector env: render a single env"
@@ -111,6 +114,8 @@ class SharedControlVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset all envs, or those in ``options["reset_mask"]``; env i gets seed ``seed + i``.
 
+        The first reset resets every env (none has an episode yet), whatever the mask.
+
         Options (applied to every env reset): ``scenario`` (kept for later episodes), ``start``
         and ``target`` (this episode only), ``reset_mask``.
         """
@@ -120,6 +125,8 @@ class SharedControlVectorEnv(VectorEnv):
             raise ValueError(
                 f"reset_mask shape {mask.shape} is invalid: expected ({self.num_envs},)"
             )
+        if not self._started:  # the first reset starts every env, whatever the mask
+            mask = np.ones(self.num_envs, dtype=bool)
         scenario = make_scenario(options.pop("scenario")) if "scenario" in options else None
         start = options.pop("start", None)
         target = options.pop("target", None)
