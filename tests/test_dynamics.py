@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 from shared_env.model.dynamics import (
     actuator_lag,
+    arc_extent,
     arc_min_distance,
     arc_step,
     arc_step_rotated,
@@ -120,3 +121,20 @@ def test_rotated_arc_step_equals_arc_step(x, y, theta, v, omega, dt):
         assert abs(a - b) <= 1e-12 * (1 + abs(a))
     assert abs(rotated[3] - math.cos(reference[2])) < 1e-12
     assert abs(rotated[4] - math.sin(reference[2])) < 1e-12
+
+
+@settings(max_examples=200)
+@given(angles, st.floats(-20.0, 20.0), speeds, st.floats(0.01, 1.0))
+def test_arc_extent_bounds_the_densely_sampled_arc(theta, omega, v, dt):
+    """The arc's bounding box against 2000 sampled points of it (an independent computation)."""
+    x_lo, x_hi, y_lo, y_hi = arc_extent(0.3, -0.2, theta, v, omega, dt)
+    points = np.array(
+        [arc_step(0.3, -0.2, theta, v, omega, s)[:2] for s in np.linspace(0, dt, 2000)]
+    )
+    tol = 1e-9
+    assert x_lo - tol <= points[:, 0].min() and points[:, 0].max() <= x_hi + tol
+    assert y_lo - tol <= points[:, 1].min() and points[:, 1].max() <= y_hi + tol
+    # and it is tight: the sampled extremes come within the sampling resolution
+    step = v * dt / 2000
+    assert points[:, 0].min() - x_lo <= step + tol and x_hi - points[:, 0].max() <= step + tol
+    assert points[:, 1].min() - y_lo <= step + tol and y_hi - points[:, 1].max() <= step + tol

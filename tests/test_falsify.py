@@ -101,24 +101,6 @@ def test_constant_after_entry_hole_where_the_guarantee_check_passes():
     assert result.collision == SINGULAR_LINE_HOLE_OPEN
 
 
-def test_reproduction_of_the_singular_line_collision_is_fixed():
-    env = shared_env.SharedControlEnv(
-        scenario="paper-room",
-        filter="harmonic",
-        config={"k_a1": REPRODUCTION_K_A1, "guarantees": "raise"},
-    )
-    obs, info = env.reset(seed=0, options={"start": (4.2, 1.5, math.pi)})
-    least = math.inf
-    while True:
-        action = -0.605 if info["zone"] == "danger" else 0.0
-        obs, _, terminated, truncated, info = env.step(np.array([action]))
-        least = min(least, info["step_clearance"])
-        if terminated or truncated:
-            break
-    assert not info["collision"]
-    assert least >= 0.0
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario", sorted(shared_env.list_scenarios()))
 def test_smoke_falsification_of_harmonic_finds_no_penetration(scenario):

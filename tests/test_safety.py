@@ -170,3 +170,33 @@ def test_the_report_names_what_voids_the_discrete_time_guarantee():
         assert not report.discrete_time and not report.holds
         assert any(phrase in p for p in report.problems()), overrides
     assert not check_guarantees(base.replace({"controller.singular_offset": 0.0})).singular_line
+
+
+def test_an_arc_that_bulges_past_a_wall_and_returns_is_out_of_bounds():
+    """At dt = 1 s a tight turn near the top wall leaves the workspace within the step and ends
+    inside it again: flagged along the arc, not only at the end point."""
+    box = Scenario(
+        "box",
+        obstacles=(Obstacle(-2.0, -2.0, 0.3, 0.6, 0.8),),
+        bounds=(-3.0, 3.0, -3.0, 3.0),
+        start=(0.0, 2.95, 0.0),
+        target=(2.5, -2.5),
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = shared_env.SharedControlEnv(
+            scenario=box, filter="none", config={"dt": 1.0, "U_h": 6.0}
+        )
+    env.reset(seed=0)
+    _, _, terminated, _, info = env.step(np.array([5.5 / 6.0]))
+    x, y, _ = info["pose"]
+    assert -3.0 < x < 3.0 and -3.0 < y < 3.0  # the end point is inside
+    assert info["out_of_bounds"] and terminated
+
+
+def test_a_non_finite_state_ends_the_episode_with_a_flag():
+    env = make_env()
+    env.reset(seed=0)
+    env.state.fstate[0, 0] = math.nan  # a corrupted pose (S.X)
+    _, _, terminated, _, info = env.step(np.array([0.0]))
+    assert info["invalid_state"] and terminated

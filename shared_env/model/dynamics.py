@@ -110,6 +110,41 @@ def arc_min_distance(
 
 
 @jit
+def arc_extent(x: float, y: float, theta: float, v: float, omega: float, dt: float):
+    """(x_min, x_max, y_min, y_max) of the arc that :func:`arc_step` travels (Eq. 1).
+
+    On a circular arc of centre o and radius R the coordinates are extreme at the end points or
+    where the arc passes the circle's leftmost, rightmost, lowest or highest point (phases pi, 0,
+    -pi/2, pi/2 from o); those are included when the arc sweeps past them.
+    """
+    x1, y1, _ = arc_step(x, y, theta, v, omega, dt)
+    x_lo = min(x, x1)
+    x_hi = max(x, x1)
+    y_lo = min(y, y1)
+    y_hi = max(y, y1)
+    turn = omega * dt
+    if abs(turn) < STRAIGHT_TURN:
+        return x_lo, x_hi, y_lo, y_hi
+    radius = v / omega
+    ox = x - radius * math.sin(theta)
+    oy = y + radius * math.cos(theta)
+    r = abs(radius)
+    phase_start = math.atan2(y - oy, x - ox)
+    for k in range(4):
+        phase = 0.5 * math.pi * k
+        swept = (phase - phase_start) if turn > 0.0 else (phase_start - phase)
+        swept = swept % (2.0 * math.pi)
+        if swept <= abs(turn):
+            px = ox + r * math.cos(phase)
+            py = oy + r * math.sin(phase)
+            x_lo = min(x_lo, px)
+            x_hi = max(x_hi, px)
+            y_lo = min(y_lo, py)
+            y_hi = max(y_hi, py)
+    return x_lo, x_hi, y_lo, y_hi
+
+
+@jit
 def saturate(omega: float, omega_max: float) -> float:
     """Clip omega to [-omega_max, omega_max] (no-op for omega_max = inf)."""
     return min(omega_max, max(-omega_max, omega))

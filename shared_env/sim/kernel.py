@@ -39,6 +39,7 @@ from shared_env.model.allocation import (
 )
 from shared_env.model.dynamics import (
     actuator_lag,
+    arc_extent,
     arc_min_distance,
     arc_step_rotated,
     next_normal,
@@ -504,13 +505,30 @@ def advance(i: int, u_h: float, omega_command: float, a) -> None:
     target_distance = math.sqrt(tdx * tdx + tdy * tdy)
     collision = arc_clearance < 0.0
     success = (not collision) and target_distance < params[P.TARGET_RADIUS]
-    out_of_bounds = (
-        x < fstate[i, S.XMIN]
-        or x > fstate[i, S.XMAX]
-        or y < fstate[i, S.YMIN]
-        or y > fstate[i, S.YMAX]
+    x_lo = min(x0, x)
+    x_hi = max(x0, x)
+    y_lo = min(y0, y)
+    y_hi = max(y0, y)
+    step_length = v * dt
+    near_wall = (
+        x_lo - fstate[i, S.XMIN] < step_length
+        or fstate[i, S.XMAX] - x_hi < step_length
+        or y_lo - fstate[i, S.YMIN] < step_length
+        or fstate[i, S.YMAX] - y_hi < step_length
     )
-    terminated = collision or success or out_of_bounds
+    if near_wall:
+        # The arc may bulge past a wall and come back within the step: check its extent.
+        x_lo, x_hi, y_lo, y_hi = arc_extent(x0, y0, theta0, v, omega, dt)
+    out_of_bounds = (
+        x_lo < fstate[i, S.XMIN]
+        or x_hi > fstate[i, S.XMAX]
+        or y_lo < fstate[i, S.YMIN]
+        or y_hi > fstate[i, S.YMAX]
+    )
+    invalid = not (
+        math.isfinite(x) and math.isfinite(y) and math.isfinite(theta) and math.isfinite(omega)
+    )
+    terminated = collision or success or out_of_bounds or invalid
     truncated = (not terminated) and step >= params[P.MAX_STEPS]
 
     out[O.OMEGA] = omega
@@ -523,6 +541,7 @@ def advance(i: int, u_h: float, omega_command: float, a) -> None:
     out[O.COLLISION] = 1.0 if collision else 0.0
     out[O.SUCCESS] = 1.0 if success else 0.0
     out[O.OUT_OF_BOUNDS] = 1.0 if out_of_bounds else 0.0
+    out[O.INVALID] = 1.0 if invalid else 0.0
     out[O.TERMINATED] = 1.0 if terminated else 0.0
     out[O.TRUNCATED] = 1.0 if truncated else 0.0
 
