@@ -83,7 +83,8 @@ class SharedControlEnv(gym.Env):
     ## Episode End
 
     Terminated on collision (d < r_o for some obstacle anywhere along the step's arc), on reaching
-    the target (distance < ``target_radius``) or on leaving the workspace. Truncated after
+    the target (distance < ``target_radius``), on leaving the workspace (anywhere along the arc)
+    or on a non-finite state (``info["invalid_state"]``). Truncated after
     ``max_steps`` steps (default 1200, 60 s at dt = 0.05 s). A ``step()`` after the episode ended
     without ``reset()`` warns once (as gymnasium's PassiveEnvChecker does) and moves the robot on;
     ``step()`` or ``render()`` before the first ``reset()`` raises ``RuntimeError``.
@@ -99,8 +100,11 @@ class SharedControlEnv(gym.Env):
     (sgn(u_h) == sgn(theta_tilde) != 0), ``clearance`` (min over obstacles of d - r_o),
     ``step_clearance`` and ``step_center_distance`` (their minima along the step's arc, the latter
     for R_m of Eq. 29), ``collision``, ``success``, ``out_of_bounds``, ``target_distance``, ``v``,
-    ``perturbation``, ``goal_switched``, ``feasible``, ``fallback``, ``pose`` and
-    ``reward_terms``. The zone and k_s refer to the pose at which the filter decided.
+    ``singular_offset`` (the heading offset added to theta_d near the singular line, rad; then
+    ``theta_d`` is the offset reference), ``step_guard`` (the step guard replaced the command),
+    ``goal_switched``, ``feasible``, ``fallback``, ``invalid_state``, ``pose`` and
+    ``reward_terms``. The zone and k_s refer to the pose at which the filter decided. Each key is
+    a row of the output table :data:`shared_env.sim.layout.OUTPUTS`, with its meaning.
 
     ## Arguments
 
