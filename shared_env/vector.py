@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-import numba
 import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -16,10 +15,10 @@ from shared_env.config import EnvConfig
 from shared_env.filters import SafetyFilter
 from shared_env.scenarios import Scenario, make_scenario
 from shared_env.sim.layout import O, ObservationSpec
+from shared_env.sim.schedule import PARALLEL_MIN_ENVS, ThreadChoice
 from shared_env.sim.state import KernelState, validate_actions
 
-#: Batch size from which the default is to step envs on several threads.
-PARALLEL_MIN_ENVS = 256
+__all__ = ["PARALLEL_MIN_ENVS", "SharedControlVectorEnv"]
 
 
 def _autoreset_mode(value: AutoresetMode | str) -> AutoresetMode:
@@ -50,8 +49,15 @@ class SharedControlVectorEnv(VectorEnv):
             ``gymnasium.make_vec`` rejects ``vector_kwargs`` for a vector entry point, so pass it
             as a keyword: ``make_vec(id, num_envs=8, vectorization_mode="vector_entry_point",
             autoreset_mode="SameStep")``.
-        parallel: step the envs on numba's threads (``NUMBA_NUM_THREADS``). None (default) does so
-            from PARALLEL_MIN_ENVS envs on, where it pays; results are identical either way.
+        parallel: True steps the envs on numba's threads (``NUMBA_NUM_THREADS``), False on the
+            calling thread. None (default): serial below PARALLEL_MIN_ENVS envs or without a
+            second usable core or numba thread; otherwise each step runs the way that has been
+            faster lately, measured as the env runs (:class:`shared_env.sim.schedule.ThreadChoice`),
+            so other processes on the cores do not stall it. Results are identical either way.
+
+    The arrays returned by :meth:`step` and :meth:`reset` are the caller's: later steps do not
+    write into them. The info dict is a ``dict`` whose entries are built from a snapshot of the
+    step when first read (:class:`shared_env.sim.batch_info.BatchInfo`).
     """
 
     def __init__(
@@ -94,11 +100,9 @@ class SharedControlVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.state = KernelState(num_envs, self.config, self.safety_filter, self.scenario)
-        self.parallel = (
-            num_envs >= PARALLEL_MIN_ENVS and numba.get_num_threads() > 1
-            if parallel is None
-            else bool(parallel)
-        )
+        #: The ``parallel`` argument; ``self.threads.parallel`` is the way of the next step.
+        self.parallel = parallel
+        self.threads = ThreadChoice(num_envs, parallel)
         self._seeded = [False] * num_envs
         self._started = False
 
@@ -157,16 +161,15 @@ class SharedControlVectorEnv(VectorEnv):
         actions = validate_actions(actions, self.num_envs)
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         state = self.state
-        state.step_all(actions, same_step, self.parallel)
+        self.threads.step(state, actions, same_step)
         done = state.done != 0
-        rows = state.outputs
-        if same_step and done.any():
-            rows = np.where(done[:, None], state.final_outputs, state.outputs)
-        rewards = self._rewards(rows, done if same_step else None)
-        terminated = rows[:, O.TERMINATED] != 0.0
-        truncated = rows[:, O.TRUNCATED] != 0.0
+        ended = same_step and bool(done.any())
+        final = done if ended else None
+        rewards = self._rewards(final)
+        terminated = self._column(O.TERMINATED, final) != 0.0
+        truncated = self._column(O.TRUNCATED, final) != 0.0
         infos = state.infos()
-        if same_step and done.any():
+        if ended:
             final_obs = np.full(self.num_envs, None, dtype=object)
             for i in np.flatnonzero(done):
                 final_obs[i] = state.final_obs[i].copy()
@@ -176,9 +179,17 @@ class SharedControlVectorEnv(VectorEnv):
             infos["_final_info"] = done
         return state.obs.copy(), rewards, terminated, truncated, infos
 
-    def _rewards(self, rows: np.ndarray, final: np.ndarray | None) -> np.ndarray:
+    def _column(self, col: int, final: np.ndarray | None) -> np.ndarray:
+        """Output column ``col`` of every env (a new array); for the envs in ``final``, of
+        their ended episode."""
+        values = self.state.outputs[:, col]
+        if final is None:
+            return values.copy()
+        return np.where(final, self.state.final_outputs[:, col], values)
+
+    def _rewards(self, final: np.ndarray | None) -> np.ndarray:
         if self.reward_fn is None:
-            return rows[:, O.REWARD].copy()
+            return self._column(O.REWARD, final)
         rewards = np.empty(self.num_envs)
         for i in range(self.num_envs):
             use_final = final is not None and final[i]

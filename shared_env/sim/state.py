@@ -20,6 +20,7 @@ from shared_env.filters.compiled import CompiledFilter
 from shared_env.model.allocation import ZONE_NAMES
 from shared_env.scenarios import Episode, Scenario, episode_from_arrays, raise_for_status
 from shared_env.sim import kernel as K
+from shared_env.sim.batch_info import BatchInfo
 from shared_env.sim.layout import (
     FILTER_OUTPUTS,
     INFO_OUTPUTS,
@@ -297,33 +298,76 @@ class KernelState:
         outputs: np.ndarray | None = None,
         fstate: np.ndarray | None = None,
         mask: np.ndarray | None = None,
-    ) -> dict[str, Any]:
+    ) -> BatchInfo:
         """Batched info in gymnasium's vector format (arrays with ``_key`` masks).
 
         By default from the current outputs and state of all envs; ``final_info`` passes the
-        ``final_*`` arrays and the mask of the envs that ended.
+        ``final_*`` arrays and the mask of the envs that ended. The outputs are copied once
+        here; each entry is built from that copy when first read (:class:`BatchInfo`), so the
+        values are those of this step however the env is stepped afterwards.
         """
         outputs = self.outputs if outputs is None else outputs
         fstate = self.fstate if fstate is None else fstate
         if mask is None:
             mask = np.ones(self.n_envs, dtype=bool)
-        columns = outputs.T.copy()
-        infos: dict[str, Any] = {}
-        for key, col in _FLOAT_INFO.items():
-            infos[key] = columns[col]
-        for key, col in _FLAG_INFO.items():
-            infos[key] = columns[col] != 0.0
-        for key, col in _ZONE_INFO.items():
-            infos[key] = _ZONE_ARRAY[columns[col].astype(np.int64)]
-        for key, col in _INDEX_INFO.items():
-            infos[key] = columns[col].astype(np.int64)
-        for key, cols in STATE_INFO.items():
-            infos[key] = fstate[:, list(cols)]
-        terms: dict[str, Any] = {}
-        for key, col in REWARD_OUTPUTS.items():
-            terms[key] = columns[col]
-            terms["_" + key] = mask
-        infos["reward_terms"] = terms
-        for key in list(infos):
-            infos["_" + key] = mask
-        return infos
+        source = _InfoSource(outputs.copy(), fstate[:, _STATE_COLUMNS], mask)
+        return BatchInfo(_INFO_RECIPES, source.make)
+
+
+#: The state columns the info reads (pose, goal point), in one snapshot per step.
+_STATE_COLUMNS = [col for cols in STATE_INFO.values() for col in cols]
+
+
+def _info_recipes() -> tuple[dict[str, tuple[str, Any]], dict[str, tuple[str, Any]]]:
+    """Recipes of the vector info and of its ``reward_terms``, keys in gymnasium's order."""
+    recipes: dict[str, tuple[str, Any]] = {}
+    for key, (col, kind) in INFO_OUTPUTS.items():
+        if kind == "float":
+            recipes[key] = ("float", col)
+    for kind in ("flag", "zone", "index"):
+        for key, (col, key_kind) in INFO_OUTPUTS.items():
+            if key_kind == kind:
+                recipes[key] = (kind, col)
+    start = 0
+    for key, cols in STATE_INFO.items():
+        recipes[key] = ("state", slice(start, start + len(cols)))
+        start += len(cols)
+    recipes["reward_terms"] = ("terms", None)
+    for key in list(recipes):
+        recipes["_" + key] = ("mask", None)
+    terms: dict[str, tuple[str, Any]] = {}
+    for key, col in REWARD_OUTPUTS.items():
+        terms[key] = ("float", col)
+        terms["_" + key] = ("mask", None)
+    return recipes, terms
+
+
+_INFO_RECIPES, _TERM_RECIPES = _info_recipes()
+
+
+class _InfoSource:
+    """One step's snapshot of the outputs (N, N_OUTPUTS) and the info's state columns."""
+
+    __slots__ = ("mask", "rows", "state")
+
+    def __init__(self, rows: np.ndarray, state: np.ndarray, mask: np.ndarray) -> None:
+        self.rows = rows
+        self.state = state
+        self.mask = mask
+
+    def make(self, recipe: tuple[str, Any]) -> Any:
+        """The value of an info entry from its recipe (see :func:`_info_recipes`)."""
+        kind, where = recipe
+        if kind == "mask":
+            return self.mask
+        if kind == "float":
+            return self.rows[:, where].copy()
+        if kind == "flag":
+            return self.rows[:, where] != 0.0
+        if kind == "zone":
+            return _ZONE_ARRAY[self.rows[:, where].astype(np.int64)]
+        if kind == "index":
+            return self.rows[:, where].astype(np.int64)
+        if kind == "state":
+            return self.state[:, where].copy()
+        return BatchInfo(_TERM_RECIPES, self.make)

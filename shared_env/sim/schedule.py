@@ -1,0 +1,108 @@
+"""Whether a batch step runs on one thread or on numba's threads, chosen from measured times.
+
+The parallel kernel splits the envs evenly over numba's threads and waits for the slowest. On
+cores of its own that nearly halves a step on two cores; with one other CPU-bound process on
+the machine, a worker that the OS has descheduled holds the whole step for its time slice, and
+the parallel step became 10x slower than the serial one. :class:`ThreadChoice` therefore times
+every step and, now and then, a couple of steps of the other way, and keeps whichever has been
+faster. Both ways give identical results (each env's step depends only on its own arrays), so
+the choice changes speed only.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numba
+import numpy as np
+
+from shared_env.sim.state import KernelState
+
+#: Batch size from which stepping on several threads can pay.
+PARALLEL_MIN_ENVS = 256
+#: Steps of the other way per trial, and the first and the largest gap between trials (steps).
+TRIAL_STEPS = 2
+FIRST_GAP = 16
+MAX_GAP = 1024
+#: Weight of the newest step in the running mean step time of the way in use.
+SMOOTHING = 0.2
+
+
+def usable_cores() -> int:
+    """Cores this process may run on (its CPU affinity), else the machine's count."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+class ThreadChoice:
+    """Steps a :class:`KernelState` serially or in parallel.
+
+    Args:
+        n_envs: batch size.
+        parallel: True or False fixes the choice; None (default) chooses: serial below
+            PARALLEL_MIN_ENVS envs, with one numba thread or with one usable core, else by the
+            measured step times as described in the module docstring.
+    """
+
+    def __init__(self, n_envs: int, parallel: bool | None = None) -> None:
+        self.fixed = parallel is not None
+        eligible = (
+            n_envs >= PARALLEL_MIN_ENVS and numba.get_num_threads() > 1 and usable_cores() > 1
+        )
+        self.adaptive = parallel is None and eligible
+        #: The way the next step runs.
+        self.parallel = bool(parallel) if parallel is not None else False
+        #: Running mean seconds per step of each way (None: not measured yet).
+        self.seconds: dict[bool, float | None] = {False: None, True: None}
+        self._warm = {False: False, True: False}
+        self._gap = FIRST_GAP
+        self._until_trial = FIRST_GAP
+        self._trial_left = 0
+        self._trial_total = 0.0
+        self._home = self.parallel
+
+    def step(self, state: KernelState, actions: np.ndarray, same_step: bool) -> None:
+        """One batch step of ``state`` (see :meth:`KernelState.step_all`)."""
+        if not self.adaptive:
+            state.step_all(actions, same_step, self.parallel)
+            return
+        way = self.parallel
+        start = time.perf_counter()
+        state.step_all(actions, same_step, way)
+        self._record(way, time.perf_counter() - start)
+
+    def _record(self, way: bool, seconds: float) -> None:
+        if not self._warm[way]:
+            # The first step each way loads (or compiles) its kernel and wakes the threads.
+            self._warm[way] = True
+            return
+        if self._trial_left:
+            self._trial_total += seconds
+            self._trial_left -= 1
+            if self._trial_left == 0:
+                self._end_trial(way)
+            return
+        previous = self.seconds[way]
+        self.seconds[way] = (
+            seconds if previous is None else previous + SMOOTHING * (seconds - previous)
+        )
+        self._until_trial -= 1
+        if self._until_trial <= 0:
+            self._home = way
+            self.parallel = not way
+            self._trial_left = TRIAL_STEPS
+            self._trial_total = 0.0
+
+    def _end_trial(self, way: bool) -> None:
+        self.seconds[way] = self._trial_total / TRIAL_STEPS
+        home_seconds = self.seconds[self._home]
+        if home_seconds is not None and self.seconds[way] < home_seconds:
+            self.parallel = way
+            self._gap = FIRST_GAP
+        else:
+            self.parallel = self._home
+            self._gap = min(2 * self._gap, MAX_GAP)
+        self._until_trial = self._gap
