@@ -5,8 +5,8 @@ cores of its own that nearly halves a step on two cores; with one other CPU-boun
 the machine, a worker that the OS has descheduled holds the whole step for its time slice, and
 the parallel step became 10x slower than the serial one. :class:`ThreadChoice` therefore times
 every step and, now and then, a couple of steps of the other way, and keeps whichever has been
-faster. Both ways give identical results (each env's step depends only on its own arrays), so
-the choice changes speed only.
+faster; a way that slows down by SLOWDOWN is put on trial at once. Both ways give identical
+results (each env's step depends only on its own arrays), so the choice changes speed only.
 """
 
 from __future__ import annotations
@@ -27,6 +27,9 @@ FIRST_GAP = 16
 MAX_GAP = 1024
 #: Weight of the newest step in the running mean step time of the way in use.
 SMOOTHING = 0.2
+#: A trial starts early once the way in use runs this much slower than when it was chosen
+#: (another process took a core), whatever the gap.
+SLOWDOWN = 1.5
 
 
 def usable_cores() -> int:
@@ -63,6 +66,7 @@ class ThreadChoice:
         self._trial_left = 0
         self._trial_total = 0.0
         self._home = self.parallel
+        self._reference: float | None = None
 
     def step(self, state: KernelState, actions: np.ndarray, same_step: bool) -> None:
         """One batch step of ``state`` (see :meth:`KernelState.step_all`)."""
@@ -86,11 +90,12 @@ class ThreadChoice:
                 self._end_trial(way)
             return
         previous = self.seconds[way]
-        self.seconds[way] = (
-            seconds if previous is None else previous + SMOOTHING * (seconds - previous)
-        )
+        mean = seconds if previous is None else previous + SMOOTHING * (seconds - previous)
+        self.seconds[way] = mean
+        if self._reference is None:
+            self._reference = mean
         self._until_trial -= 1
-        if self._until_trial <= 0:
+        if self._until_trial <= 0 or mean > SLOWDOWN * self._reference:
             self._home = way
             self.parallel = not way
             self._trial_left = TRIAL_STEPS
@@ -106,3 +111,4 @@ class ThreadChoice:
             self.parallel = self._home
             self._gap = min(2 * self._gap, MAX_GAP)
         self._until_trial = self._gap
+        self._reference = self.seconds[self.parallel]
