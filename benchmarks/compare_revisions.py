@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -76,6 +77,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("step_speed_args", nargs="*", help="arguments for step_speed.py")
     args = parser.parse_args(argv)
     passed = list(args.step_speed_args)
+    # A terminated run still removes its worktree (the finally block below).
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))
 
     with tempfile.TemporaryDirectory(prefix="shared_env_rev_") as scratch_dir:
         scratch = Path(scratch_dir)

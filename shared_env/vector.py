@@ -163,7 +163,7 @@ class SharedControlVectorEnv(VectorEnv):
         state = self.state
         self.threads.step(state, actions, same_step)
         done = state.done != 0
-        ended = same_step and bool(done.any())
+        ended = same_step and np.count_nonzero(done) > 0
         final = done if ended else None
         rewards = self._rewards(final)
         terminated = self._column(O.TERMINATED, final) != 0.0

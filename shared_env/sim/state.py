@@ -39,6 +39,13 @@ _FLOAT_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == 
 _FLAG_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "flag"}
 _ZONE_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "zone"}
 _INDEX_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "index"}
+#: What :meth:`KernelState.column` reads: key -> (output column, read as a flag).
+_COLUMNS: dict[str, tuple[int, bool]] = {
+    **{name.lower(): (int(O[name]), False) for name in O.__members__},
+    "terminated": (int(O.TERMINATED), True),
+    "truncated": (int(O.TRUNCATED), True),
+    **{key: (col, kind == "flag") for key, (col, kind) in INFO_OUTPUTS.items()},
+}
 
 
 def validate_action(action: Any) -> float:
@@ -201,7 +208,7 @@ class KernelState:
         if self.compiled:
             step = K.step_batch if parallel else K.step_batch_serial
             step(actions, mode, self.arrays)
-            if self.status.any():
+            if np.count_nonzero(self.status):
                 for i in np.flatnonzero(self.status):
                     raise_for_status(int(self.status[i]), self.scenarios[i], self.spec[i])
             return
@@ -246,20 +253,20 @@ class KernelState:
         """One output of every env as an array: an info key (``"success"``), or ``"reward"``,
         ``"terminated"``, ``"truncated"``; from ``rows`` (N, N_OUTPUTS) if given."""
         rows = self.outputs if rows is None else rows
-        if key in INFO_OUTPUTS:
-            col, kind = INFO_OUTPUTS[key]
+        if key in _COLUMNS:
+            col, flag = _COLUMNS[key]
         elif key.upper() in O.__members__:
-            col, kind = O[key.upper()], "flag" if key in ("terminated", "truncated") else "float"
+            col, flag = O[key.upper()], False
         else:
             raise KeyError(f"output {key!r} is unknown")
         values = rows[:, col]
-        return values != 0.0 if kind == "flag" else values.copy()
+        return values != 0.0 if flag else values.copy()
 
     def ended_rows(self) -> np.ndarray:
         """Output rows of the last step: for envs that ended in a SAME_STEP batch, their final
         rows (before the reset), else the current ones."""
         done = self.done != 0
-        if not done.any():
+        if not np.count_nonzero(done):
             return self.outputs
         return np.where(done[:, None], self.final_outputs, self.outputs)
 
