@@ -128,8 +128,6 @@ class SB3VecEnv(VecEnv):
         else:
             obs, rewards, terminated, truncated, info = self.env.step(actions)
             final_rows = self.env.state.final_outputs
-        final_success = self.env.state.column("success", final_rows)
-        final_collision = self.env.state.column("collision", final_rows)
         rewards = rewards.astype(np.float32)
         if penalty is not None:
             rewards -= penalty.astype(np.float32)
@@ -138,6 +136,8 @@ class SB3VecEnv(VecEnv):
         self._lengths += 1
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if dones.any():
+            final_success = self.env.state.column("success", final_rows)
+            final_collision = self.env.state.column("collision", final_rows)
             elapsed = round(time.perf_counter() - self._start_time, 6)
             for i in np.flatnonzero(dones):
                 entry: dict[str, Any] = {
@@ -167,7 +167,7 @@ class SB3VecEnv(VecEnv):
         env's info dict (SB3 needs none of it): what :meth:`SharedControlVectorEnv.step`
         computes for observations, rewards and flags."""
         state = self.env.state
-        state.step_all(validate_actions(actions, self.num_envs), True)
+        self.env.threads.step(state, validate_actions(actions, self.num_envs), True)
         rows = state.ended_rows()
         return (
             state.obs.copy(),
