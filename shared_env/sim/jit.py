@@ -14,6 +14,9 @@ times slower. Numba versions that do not know the option compile with reference 
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numba
 
 
@@ -38,3 +41,22 @@ jit_entry = _njit(cache=True, nogil=True)
 jit_parallel = _njit(cache=True, nogil=True, parallel=True)
 
 prange = numba.prange
+
+
+def direct(function: Callable[..., Any], *example_args: Any) -> Callable[..., Any]:
+    """``function``'s machine code for the types of ``example_args``, called without dispatch.
+
+    A call through a numba dispatcher first works out the types of its arguments; for the
+    kernel's tuple of 17 arrays that took several microseconds, more than an env-step. The
+    returned callable is the compiled entry point of that one signature (compiled or loaded from
+    the cache here if need be): it must only be given arguments of the same types, which the
+    kernel's callers guarantee by passing the arrays they allocated (C-contiguous, fixed dtypes).
+    With the JIT disabled it is ``function`` itself.
+    """
+    overloads = getattr(function, "overloads", None)
+    if overloads is None:  # NUMBA_DISABLE_JIT: a plain Python function
+        return function
+    signature = tuple(numba.typeof(arg) for arg in example_args)
+    if signature not in overloads:
+        function.compile(signature)
+    return overloads[signature].entry_point

@@ -21,6 +21,7 @@ from shared_env.model.allocation import ZONE_NAMES
 from shared_env.scenarios import Episode, Scenario, episode_from_arrays, raise_for_status
 from shared_env.sim import kernel as K
 from shared_env.sim.batch_info import BatchInfo
+from shared_env.sim.jit import direct
 from shared_env.sim.layout import (
     FILTER_OUTPUTS,
     INFO_OUTPUTS,
@@ -39,6 +40,14 @@ _FLOAT_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == 
 _FLAG_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "flag"}
 _ZONE_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "zone"}
 _INDEX_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "index"}
+#: The same as item tuples, and the state columns of the info, for :meth:`KernelState.info`.
+_FLOAT_ITEMS = tuple(_FLOAT_INFO.items())
+_FLAG_ITEMS = tuple(_FLAG_INFO.items())
+_ZONE_ITEMS = tuple(_ZONE_INFO.items())
+_INDEX_ITEMS = tuple(_INDEX_INFO.items())
+_REWARD_ITEMS = tuple(REWARD_OUTPUTS.items())
+_GOAL_X, _GOAL_Y = STATE_INFO["goal_point"]
+_POSE_COLUMNS = tuple(STATE_INFO["pose"])
 #: What :meth:`KernelState.column` reads: key -> (output column, read as a flag).
 _COLUMNS: dict[str, tuple[int, bool]] = {
     **{name.lower(): (int(O[name]), False) for name in O.__members__},
@@ -131,6 +140,7 @@ class KernelState:
             arrays.fixed[:, :n] = old.fixed
             arrays.scratch[:, :, :n] = old.scratch
         self.arrays = arrays
+        self._entries: dict[Any, Any] = {}
         for key in arrays._fields:
             setattr(self, key, getattr(arrays, key))
 
@@ -153,7 +163,7 @@ class KernelState:
         one_off = start is not None or target is not None
         if one_off:
             self.write_spec(i, self.scenarios[i], start, target)
-        status = K.reset_episode(i, self.arrays)
+        status = self.call(K.reset_episode, int(i), self.arrays)
         spec_row = self.spec[i].copy()
         if one_off:
             self.write_spec(i, self.scenarios[i])
@@ -172,6 +182,15 @@ class KernelState:
         )
 
     # --- stepping ---------------------------------------------------------------------------
+    def call(self, function: Any, *args: Any) -> Any:
+        """A kernel entry point called on these arrays without numba's per-call type dispatch
+        (:func:`shared_env.sim.jit.direct`); ``args`` must keep the types of the first call
+        (Python int and float scalars, C-contiguous float64 actions, :attr:`arrays`)."""
+        entry = self._entries.get(function)
+        if entry is None:
+            entry = self._entries[function] = direct(function, *args)
+        return entry(*args)
+
     def robot_state(self, i: int, measured: bool = True) -> RobotState:
         """The pose a filter sees (measured, or the true pose at reset)."""
         f = self.fstate[i]
@@ -186,7 +205,7 @@ class KernelState:
     def step_one(self, i: int, action: float) -> None:
         """One control period of env i (compiled filter in the kernel, else the Python filter)."""
         if self.compiled:
-            K.step_env(i, action, self.arrays)
+            self.call(K.step_env, int(i), float(action), self.arrays)
             return
         u_h = self.config.U_h * min(1.0, max(-1.0, action))
         K.measure(i, self.arrays)
@@ -207,7 +226,7 @@ class KernelState:
         mode = K.AUTORESET_SAME_STEP if same_step else K.AUTORESET_NEXT_STEP
         if self.compiled:
             step = K.step_batch if parallel else K.step_batch_serial
-            step(actions, mode, self.arrays)
+            self.call(step, np.ascontiguousarray(actions, dtype=np.float64), mode, self.arrays)
             if np.count_nonzero(self.status):
                 for i in np.flatnonzero(self.status):
                     raise_for_status(int(self.status[i]), self.scenarios[i], self.spec[i])
@@ -286,18 +305,18 @@ class KernelState:
     def info(self, i: int, final: bool = False) -> dict[str, Any]:
         """The info dict of env i (fresh objects on every call); ``final``: of its ended episode."""
         out = (self.final_outputs if final else self.outputs)[i].tolist()
-        f = (self.final_fstate if final else self.fstate)[i]
-        info: dict[str, Any] = {key: out[col] for key, col in _FLOAT_INFO.items()}
-        for key, col in _FLAG_INFO.items():
+        f = (self.final_fstate if final else self.fstate)[i].tolist()
+        info: dict[str, Any] = {key: out[col] for key, col in _FLOAT_ITEMS}
+        for key, col in _FLAG_ITEMS:
             info[key] = out[col] != 0.0
-        for key, col in _ZONE_INFO.items():
+        for key, col in _ZONE_ITEMS:
             info[key] = ZONE_NAMES[int(out[col])]
-        for key, col in _INDEX_INFO.items():
+        for key, col in _INDEX_ITEMS:
             info[key] = int(out[col])
-        goal_x, goal_y = STATE_INFO["goal_point"]
-        info["goal_point"] = None if math.isnan(f[goal_x]) else (float(f[goal_x]), float(f[goal_y]))
-        info["pose"] = tuple(float(f[col]) for col in STATE_INFO["pose"])
-        info["reward_terms"] = {key: out[col] for key, col in REWARD_OUTPUTS.items()}
+        goal_x = f[_GOAL_X]
+        info["goal_point"] = None if math.isnan(goal_x) else (goal_x, f[_GOAL_Y])
+        info["pose"] = tuple([f[col] for col in _POSE_COLUMNS])
+        info["reward_terms"] = {key: out[col] for key, col in _REWARD_ITEMS}
         return info
 
     def infos(
