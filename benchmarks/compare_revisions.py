@@ -70,13 +70,16 @@ def print_comparison(revision: str, old: dict[str, dict], new: dict[str, dict]) 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        usage="%(prog)s [-h] [--rounds ROUNDS] revision [-- step_speed.py arguments]",
     )
     parser.add_argument("revision", help="git revision to compare against (e.g. be958f2)")
     parser.add_argument("--rounds", type=int, default=2, help="old/new alternations")
-    parser.add_argument("step_speed_args", nargs="*", help="arguments for step_speed.py")
-    args = parser.parse_args(argv)
-    passed = list(args.step_speed_args)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    split = argv.index("--") if "--" in argv else len(argv)
+    args = parser.parse_args(argv[:split])
+    passed = argv[split + 1 :]
     # A terminated run still removes its worktree (the finally block below).
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))
 

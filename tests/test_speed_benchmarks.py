@@ -1,0 +1,55 @@
+"""benchmarks/step_speed.py and compare_revisions.py run and report what they measured."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_benchmark(name: str):
+    spec = importlib.util.spec_from_file_location(
+        f"benchmark_{name}", ROOT / "benchmarks" / f"{name}.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_step_speed_table_and_busy_mode(tmp_path, capsys):
+    step_speed = load_benchmark("step_speed")
+    out = tmp_path / "speed.json"
+    step_speed.main(
+        [
+            "--seconds", "0.05", "--repeats", "1", "--filters", "none", "--sizes", "4",
+            "--threading-sizes", "--busy", "--busy-sizes", "4", "--json", str(out),
+        ]
+    )  # fmt: skip
+    printed = capsys.readouterr().out
+    assert "CartPoleVectorEnv" in printed and "busy/quiet" in printed
+    result = json.loads(out.read_text())
+    names = [row["measurement"] for row in result["table"]]
+    assert names == ["none: single env", "none: vector N=4"]
+    for row in result["table"]:
+        assert row["ours"][0] > 0 and all(rate[0] > 0 for rate in row["neighbours"].values())
+    assert [row["measurement"] for row in result["busy"]] == [
+        "none: single env",
+        "none: vector N=4",
+    ]
+
+
+def test_compare_revisions_merges_best_rates(capsys):
+    compare = load_benchmark("compare_revisions")
+    tables = [
+        {"table": [{"measurement": "m", "ours": [2.0, 2.0], "neighbours": {"n": [4.0, 4.0]}}]},
+        {"table": [{"measurement": "m", "ours": [3.0, 3.0], "neighbours": {"n": [5.0, 5.0]}}]},
+    ]
+    merged = compare.merge(tables)
+    assert merged == {"m": {"ours": 3.0, "n": 5.0}}
+    compare.print_comparison("abc", {"m": {"ours": 1.0, "n": 5.0}}, merged)
+    printed = capsys.readouterr().out
+    assert "3.00x" in printed and "n 0.20x -> 0.60x" in printed
