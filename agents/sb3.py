@@ -115,7 +115,7 @@ class SB3VecEnv(VecEnv):
         self._actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 1)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
-        actions = np.clip(self._actions, -1.0, 1.0)
+        actions = np.minimum(np.maximum(self._actions, -1.0), 1.0)
         penalty = None
         if self.naturalness > 0 and self._obs is not None:
             reference = np.asarray(
@@ -157,7 +157,8 @@ class SB3VecEnv(VecEnv):
             self._returns[dones] = 0.0
             self._lengths[dones] = 0
         self._obs = obs
-        self._info = {"t": self.env.state.column("t")}
+        if self.naturalness > 0:  # the reference operator's info; unread otherwise
+            self._info = {"t": self.env.state.column("t")}
         return obs, rewards, dones, infos
 
     def _step_kernel(
