@@ -119,7 +119,7 @@ class SB3VecEnv(VecEnv):
         self._actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 1)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
-        actions = np.clip(self._actions, -1.0, 1.0)
+        actions = np.minimum(np.maximum(self._actions, -1.0), 1.0)
         penalty = None
         if self.naturalness > 0 and self._obs is not None:
             reference = np.asarray(
@@ -132,8 +132,6 @@ class SB3VecEnv(VecEnv):
         else:
             obs, rewards, terminated, truncated, info = self.env.step(actions)
             final_rows = self.env.state.final_outputs
-        final_success = self.env.state.column("success", final_rows)
-        final_collision = self.env.state.column("collision", final_rows)
         rewards = rewards.astype(np.float32)
         if penalty is not None:
             rewards -= penalty.astype(np.float32)
@@ -142,6 +140,8 @@ class SB3VecEnv(VecEnv):
         self._lengths += 1
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if dones.any():
+            final_success = self.env.state.column("success", final_rows)
+            final_collision = self.env.state.column("collision", final_rows)
             elapsed = round(time.perf_counter() - self._start_time, 6)
             for i in np.flatnonzero(dones):
                 entry: dict[str, Any] = {
@@ -161,7 +161,8 @@ class SB3VecEnv(VecEnv):
             self._returns[dones] = 0.0
             self._lengths[dones] = 0
         self._obs = obs
-        self._info = {"t": self.env.state.column("t")}
+        if self.naturalness > 0:  # the reference operator's info; unread otherwise
+            self._info = {"t": self.env.state.column("t")}
         return obs, rewards, dones, infos
 
     def _step_kernel(
@@ -171,7 +172,7 @@ class SB3VecEnv(VecEnv):
         env's info dict (SB3 needs none of it): what :meth:`SharedControlVectorEnv.step`
         computes for observations, rewards and flags."""
         state = self.env.state
-        state.step_all(validate_actions(actions, self.num_envs), True)
+        self.env.threads.step(state, validate_actions(actions, self.num_envs), True)
         rows = state.ended_rows()
         return (
             state.obs.copy(),

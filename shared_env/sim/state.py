@@ -21,6 +21,8 @@ from shared_env.model.allocation import ZONE_NAMES
 from shared_env.scenarios import Episode, Scenario, episode_from_arrays, raise_for_status
 from shared_env.sim import kernel as K
 from shared_env.sim.actions import validate_action, validate_actions  # noqa: F401
+from shared_env.sim.batch_info import BatchInfo
+from shared_env.sim.jit import direct
 from shared_env.sim.layout import (
     FILTER_OUTPUTS,
     INFO_OUTPUTS,
@@ -39,6 +41,21 @@ _FLOAT_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == 
 _FLAG_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "flag"}
 _ZONE_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "zone"}
 _INDEX_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "index"}
+#: The same as item tuples, and the state columns of the info, for :meth:`KernelState.info`.
+_FLOAT_ITEMS = tuple(_FLOAT_INFO.items())
+_FLAG_ITEMS = tuple(_FLAG_INFO.items())
+_ZONE_ITEMS = tuple(_ZONE_INFO.items())
+_INDEX_ITEMS = tuple(_INDEX_INFO.items())
+_REWARD_ITEMS = tuple(REWARD_OUTPUTS.items())
+_GOAL_X, _GOAL_Y = STATE_INFO["goal_point"]
+_POSE_COLUMNS = tuple(STATE_INFO["pose"])
+#: What :meth:`KernelState.column` reads: key -> (output column, read as a flag).
+_COLUMNS: dict[str, tuple[int, bool]] = {
+    **{name.lower(): (int(O[name]), False) for name in O.__members__},
+    "terminated": (int(O.TERMINATED), True),
+    "truncated": (int(O.TRUNCATED), True),
+    **{key: (col, kind == "flag") for key, (col, kind) in INFO_OUTPUTS.items()},
+}
 
 
 class KernelState:
@@ -94,6 +111,7 @@ class KernelState:
             arrays.fixed[:, :n] = old.fixed
             arrays.scratch[:, :, :n] = old.scratch
         self.arrays = arrays
+        self._entries: dict[Any, Any] = {}
         for key in arrays._fields:
             setattr(self, key, getattr(arrays, key))
 
@@ -116,7 +134,7 @@ class KernelState:
         one_off = start is not None or target is not None
         if one_off:
             self.write_spec(i, self.scenarios[i], start, target)
-        status = K.reset_episode(i, self.arrays)
+        status = self.call(K.reset_episode, int(i), self.arrays)
         spec_row = self.spec[i].copy()
         if one_off:
             self.write_spec(i, self.scenarios[i])
@@ -135,6 +153,15 @@ class KernelState:
         )
 
     # --- stepping ---------------------------------------------------------------------------
+    def call(self, function: Any, *args: Any) -> Any:
+        """A kernel entry point called on these arrays without numba's per-call type dispatch
+        (:func:`shared_env.sim.jit.direct`); ``args`` must keep the types of the first call
+        (Python int and float scalars, C-contiguous float64 actions, :attr:`arrays`)."""
+        entry = self._entries.get(function)
+        if entry is None:
+            entry = self._entries[function] = direct(function, *args)
+        return entry(*args)
+
     def robot_state(self, i: int, measured: bool = True) -> RobotState:
         """The pose a filter sees (measured, or the true pose at reset)."""
         f = self.fstate[i]
@@ -149,7 +176,7 @@ class KernelState:
     def step_one(self, i: int, action: float) -> None:
         """One control period of env i (compiled filter in the kernel, else the Python filter)."""
         if self.compiled:
-            K.step_env(i, action, self.arrays)
+            self.call(K.step_env, int(i), float(action), self.arrays)
             return
         u_h = self.config.U_h * min(1.0, max(-1.0, action))
         K.measure(i, self.arrays)
@@ -170,8 +197,8 @@ class KernelState:
         mode = K.AUTORESET_SAME_STEP if same_step else K.AUTORESET_NEXT_STEP
         if self.compiled:
             step = K.step_batch if parallel else K.step_batch_serial
-            step(actions, mode, self.arrays)
-            if self.status.any():
+            self.call(step, np.ascontiguousarray(actions, dtype=np.float64), mode, self.arrays)
+            if np.count_nonzero(self.status):
                 for i in np.flatnonzero(self.status):
                     raise_for_status(int(self.status[i]), self.scenarios[i], self.spec[i])
             return
@@ -216,20 +243,20 @@ class KernelState:
         """One output of every env as an array: an info key (``"success"``), or ``"reward"``,
         ``"terminated"``, ``"truncated"``; from ``rows`` (N, N_OUTPUTS) if given."""
         rows = self.outputs if rows is None else rows
-        if key in INFO_OUTPUTS:
-            col, kind = INFO_OUTPUTS[key]
+        if key in _COLUMNS:
+            col, flag = _COLUMNS[key]
         elif key.upper() in O.__members__:
-            col, kind = O[key.upper()], "flag" if key in ("terminated", "truncated") else "float"
+            col, flag = O[key.upper()], False
         else:
             raise KeyError(f"output {key!r} is unknown")
         values = rows[:, col]
-        return values != 0.0 if kind == "flag" else values.copy()
+        return values != 0.0 if flag else values.copy()
 
     def ended_rows(self) -> np.ndarray:
         """Output rows of the last step: for envs that ended in a SAME_STEP batch, their final
         rows (before the reset), else the current ones."""
         done = self.done != 0
-        if not done.any():
+        if not np.count_nonzero(done):
             return self.outputs
         return np.where(done[:, None], self.final_outputs, self.outputs)
 
@@ -249,18 +276,18 @@ class KernelState:
     def info(self, i: int, final: bool = False) -> dict[str, Any]:
         """The info dict of env i (fresh objects on every call); ``final``: of its ended episode."""
         out = (self.final_outputs if final else self.outputs)[i].tolist()
-        f = (self.final_fstate if final else self.fstate)[i]
-        info: dict[str, Any] = {key: out[col] for key, col in _FLOAT_INFO.items()}
-        for key, col in _FLAG_INFO.items():
+        f = (self.final_fstate if final else self.fstate)[i].tolist()
+        info: dict[str, Any] = {key: out[col] for key, col in _FLOAT_ITEMS}
+        for key, col in _FLAG_ITEMS:
             info[key] = out[col] != 0.0
-        for key, col in _ZONE_INFO.items():
+        for key, col in _ZONE_ITEMS:
             info[key] = ZONE_NAMES[int(out[col])]
-        for key, col in _INDEX_INFO.items():
+        for key, col in _INDEX_ITEMS:
             info[key] = int(out[col])
-        goal_x, goal_y = STATE_INFO["goal_point"]
-        info["goal_point"] = None if math.isnan(f[goal_x]) else (float(f[goal_x]), float(f[goal_y]))
-        info["pose"] = tuple(float(f[col]) for col in STATE_INFO["pose"])
-        info["reward_terms"] = {key: out[col] for key, col in REWARD_OUTPUTS.items()}
+        goal_x = f[_GOAL_X]
+        info["goal_point"] = None if math.isnan(goal_x) else (goal_x, f[_GOAL_Y])
+        info["pose"] = tuple([f[col] for col in _POSE_COLUMNS])
+        info["reward_terms"] = {key: out[col] for key, col in _REWARD_ITEMS}
         return info
 
     def infos(
@@ -268,33 +295,76 @@ class KernelState:
         outputs: np.ndarray | None = None,
         fstate: np.ndarray | None = None,
         mask: np.ndarray | None = None,
-    ) -> dict[str, Any]:
+    ) -> BatchInfo:
         """Batched info in gymnasium's vector format (arrays with ``_key`` masks).
 
         By default from the current outputs and state of all envs; ``final_info`` passes the
-        ``final_*`` arrays and the mask of the envs that ended.
+        ``final_*`` arrays and the mask of the envs that ended. The outputs are copied once
+        here; each entry is built from that copy when first read (:class:`BatchInfo`), so the
+        values are those of this step however the env is stepped afterwards.
         """
         outputs = self.outputs if outputs is None else outputs
         fstate = self.fstate if fstate is None else fstate
         if mask is None:
             mask = np.ones(self.n_envs, dtype=bool)
-        columns = outputs.T.copy()
-        infos: dict[str, Any] = {}
-        for key, col in _FLOAT_INFO.items():
-            infos[key] = columns[col]
-        for key, col in _FLAG_INFO.items():
-            infos[key] = columns[col] != 0.0
-        for key, col in _ZONE_INFO.items():
-            infos[key] = _ZONE_ARRAY[columns[col].astype(np.int64)]
-        for key, col in _INDEX_INFO.items():
-            infos[key] = columns[col].astype(np.int64)
-        for key, cols in STATE_INFO.items():
-            infos[key] = fstate[:, list(cols)]
-        terms: dict[str, Any] = {}
-        for key, col in REWARD_OUTPUTS.items():
-            terms[key] = columns[col]
-            terms["_" + key] = mask
-        infos["reward_terms"] = terms
-        for key in list(infos):
-            infos["_" + key] = mask
-        return infos
+        source = _InfoSource(outputs.copy(), fstate[:, _STATE_COLUMNS], mask)
+        return BatchInfo(_INFO_RECIPES, source.make)
+
+
+#: The state columns the info reads (pose, goal point), in one snapshot per step.
+_STATE_COLUMNS = [col for cols in STATE_INFO.values() for col in cols]
+
+
+def _info_recipes() -> tuple[dict[str, tuple[str, Any]], dict[str, tuple[str, Any]]]:
+    """Recipes of the vector info and of its ``reward_terms``, keys in gymnasium's order."""
+    recipes: dict[str, tuple[str, Any]] = {}
+    for key, (col, kind) in INFO_OUTPUTS.items():
+        if kind == "float":
+            recipes[key] = ("float", col)
+    for kind in ("flag", "zone", "index"):
+        for key, (col, key_kind) in INFO_OUTPUTS.items():
+            if key_kind == kind:
+                recipes[key] = (kind, col)
+    start = 0
+    for key, cols in STATE_INFO.items():
+        recipes[key] = ("state", slice(start, start + len(cols)))
+        start += len(cols)
+    recipes["reward_terms"] = ("terms", None)
+    for key in list(recipes):
+        recipes["_" + key] = ("mask", None)
+    terms: dict[str, tuple[str, Any]] = {}
+    for key, col in REWARD_OUTPUTS.items():
+        terms[key] = ("float", col)
+        terms["_" + key] = ("mask", None)
+    return recipes, terms
+
+
+_INFO_RECIPES, _TERM_RECIPES = _info_recipes()
+
+
+class _InfoSource:
+    """One step's snapshot of the outputs (N, N_OUTPUTS) and the info's state columns."""
+
+    __slots__ = ("mask", "rows", "state")
+
+    def __init__(self, rows: np.ndarray, state: np.ndarray, mask: np.ndarray) -> None:
+        self.rows = rows
+        self.state = state
+        self.mask = mask
+
+    def make(self, recipe: tuple[str, Any]) -> Any:
+        """The value of an info entry from its recipe (see :func:`_info_recipes`)."""
+        kind, where = recipe
+        if kind == "mask":
+            return self.mask
+        if kind == "float":
+            return self.rows[:, where].copy()
+        if kind == "flag":
+            return self.rows[:, where] != 0.0
+        if kind == "zone":
+            return _ZONE_ARRAY[self.rows[:, where].astype(np.int64)]
+        if kind == "index":
+            return self.rows[:, where].astype(np.int64)
+        if kind == "state":
+            return self.state[:, where].copy()
+        return BatchInfo(_TERM_RECIPES, self.make)
