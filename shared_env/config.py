@@ -212,6 +212,7 @@ class ControllerConfig:
 ROBOT_PROFILES: dict[str, dict[str, float]] = {
     "ideal": {},
     "irobot-create": {"v": 0.3, "v_max": 0.5, "omega_max": 1.54, "radius": 0.17},
+    "paper-robot": {"radius": 0.0, "omega_max": math.inf, "actuator_tau": 0.0, "heading_noise": 0.0},
 }
 
 RewardKind = Literal["operator", "adversary"]
@@ -274,6 +275,10 @@ class EnvConfig:
         obstacles_observed: number K of nearest obstacles in the observation.
         guarantees: what to do when the gains void the paper's guarantees: "warn", "raise"
             or "ignore" (see :func:`shared_env.model.theory.check_guarantees`).
+        terminate_on_collision: end the episode on contact (d < r_o along a step's arc);
+            False keeps stepping through the obstacle, with ``info["collision"]`` True on every
+            contact step and the penetration in ``info["step_clearance"]`` < 0, so that R_m
+            (Eq. 29) below r_o (Table II) can be measured.
         robot, controller, reward: the groups above.
     """
 
@@ -283,6 +288,7 @@ class EnvConfig:
     target_radius: float = 0.25
     obstacles_observed: int = 3
     guarantees: GuaranteePolicy = "warn"
+    terminate_on_collision: bool = True
     robot: RobotConfig = field(default_factory=RobotConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -298,6 +304,12 @@ class EnvConfig:
             "guarantees",
             self.guarantees,
             "must be 'warn', 'raise' or 'ignore'",
+        )
+        _require(
+            isinstance(self.terminate_on_collision, (bool, np.bool_)),
+            "terminate_on_collision",
+            self.terminate_on_collision,
+            "must be true or false",
         )
         for name, cls in _GROUP_TYPES.items():
             _require(

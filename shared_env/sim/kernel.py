@@ -510,7 +510,7 @@ def advance(i: int, u_h: float, omega_command: float, a) -> None:
         or y < fstate[i, S.YMIN]
         or y > fstate[i, S.YMAX]
     )
-    terminated = collision or success or out_of_bounds
+    terminated = (collision and params[P.END_ON_COLLISION] != 0.0) or success or out_of_bounds
     truncated = (not terminated) and step >= params[P.MAX_STEPS]
 
     out[O.OMEGA] = omega

@@ -74,6 +74,7 @@ PARAMETERS: tuple[Param, ...] = (
     Param("GOAL_CLEARANCE", "controller.goal_clearance", "goal point outside every M_h (m)"),
     Param("TARGET_RADIUS", "target_radius", "the operator's target counts as reached (m)"),
     Param("MAX_STEPS", "max_steps", "truncation"),
+    Param("END_ON_COLLISION", "terminate_on_collision", "1: a collision ends the episode"),
     Param("K_OBS", "obstacles_observed", "K nearest obstacles in the observation"),
     Param("REWARD", "reward.kind", "reward kind (REWARD_* code)"),
     Param("W_PROGRESS", "reward.progress", "reward weight"),
