@@ -212,7 +212,12 @@ class ControllerConfig:
 ROBOT_PROFILES: dict[str, dict[str, float]] = {
     "ideal": {},
     "irobot-create": {"v": 0.3, "v_max": 0.5, "omega_max": 1.54, "radius": 0.17},
-    "paper-robot": {"radius": 0.0, "omega_max": math.inf, "actuator_tau": 0.0, "heading_noise": 0.0},
+    "paper-robot": {
+        "radius": 0.0,
+        "omega_max": math.inf,
+        "actuator_tau": 0.0,
+        "heading_noise": 0.0,
+    },
 }
 
 RewardKind = Literal["operator", "adversary"]

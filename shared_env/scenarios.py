@@ -457,9 +457,24 @@ def _overlap(name: str, separation: float, description: str) -> Scenario:
 
 
 def overlap_hysteresis() -> Scenario:
-    """Two obstacles whose hysteresis sets overlap, danger sets apart (Fig. 5b, 16a)."""
+    """Two obstacles whose hysteresis sets overlap, danger sets apart (Fig. 5b, 16a).
+
+    The centres are r_h + r_d + 0.1 m apart (so M_h1 meets M_h2 but not M_d2), the second one
+    45 degrees below and beyond the first. Heading east, the robot enters M_d1, and with the
+    field of obstacle 1 on it crosses the lens M_h1 and M_h2 share; it then enters M_d2 and the
+    field switches to obstacle 2. At that switch it has left M_h1: with these radii no point of
+    M_h1 lies in M_d2, which is what separates this case from Fig. 5c.
+    """
     separation = PAPER_R_H + PAPER_R_D + 0.1
-    return _overlap("overlap-hysteresis", separation, "M_h1 and M_h2 overlap (Fig. 16a)")
+    step = separation / math.sqrt(2.0)
+    return Scenario(
+        name="overlap-hysteresis",
+        obstacles=(Obstacle(3.0, 3.0), Obstacle(3.0 + step, 3.0 - step)),
+        bounds=(0.0, 7.5, -1.5, 5.5),
+        start=(0.5, 2.2, 0.0),
+        target=(7.0, 2.0),
+        description="M_h1 and M_h2 overlap (Fig. 16a)",
+    )
 
 
 def overlap_hysteresis_danger() -> Scenario:

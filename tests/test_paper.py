@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import pytest
@@ -80,3 +81,54 @@ def test_the_robot_never_reaches_the_sink_while_the_field_is_on():
     for seed in range(5):
         trajectory = run_episode(env, WorstCaseAdversary(), seed=seed)
         assert max(abs(w) for w in trajectory.column("omega")) < 20.0
+
+
+def test_table_1_r_m_grows_with_beta_on_the_singular_line():
+    """From Z1 (on the singular line) the default model keeps the paper's beta trend."""
+    assert r_m("Z1", beta=0.01) < r_m("Z1", beta=0.1) < r_m("Z1", beta=1.0)
+
+
+def _overlap_run(name: str):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = SharedControlEnv(scenario=name)
+    trajectory = run_episode(env, Idle(), seed=0)
+    assert not episode_summary(trajectory, env.config.dt)["collision"]
+    return trajectory
+
+
+def _distances(trajectory, x, y):
+    return [math.hypot(x - ob[0], y - ob[1]) for ob in trajectory.obstacles]
+
+
+def test_overlap_hysteresis_crosses_both_hysteresis_sets_with_a_field_on():
+    """Fig. 5b / 16a: the field of one obstacle is on while the robot is in both M_h; it then
+    enters the other's M_d and the field switches there."""
+    trajectory = _overlap_run("overlap-hysteresis")
+    events = trajectory.goal_events
+    assert [e["obstacle"] for e in events] == [0, 1]
+    assert trajectory.column("goal_switched").sum() == 2
+    obstacles = trajectory.obstacles
+    in_both_with_field = 0
+    for record in trajectory.records:
+        d = _distances(trajectory, record["x"], record["y"])
+        in_h = [ob[3] < dj <= ob[4] for ob, dj in zip(obstacles, d, strict=True)]
+        if all(in_h) and record["active_obstacle"] == 0:
+            in_both_with_field += 1
+    assert in_both_with_field > 0
+    entry = events[1]
+    d = _distances(trajectory, entry["entry_x"], entry["entry_y"])
+    assert d[1] <= obstacles[1][3] + 0.01 and d[0] > obstacles[0][3]
+
+
+def test_overlap_hysteresis_danger_switches_on_inside_the_other_hysteresis_set():
+    """Fig. 5c / 16b: the robot enters one obstacle's M_d while inside the other's M_h."""
+    trajectory = _overlap_run("overlap-hysteresis-danger")
+    assert trajectory.goal_events
+    assert (trajectory.column("active_obstacle") >= 0).any()
+    entry = trajectory.goal_events[0]
+    j = entry["obstacle"]
+    other = trajectory.obstacles[1 - j]
+    d = _distances(trajectory, entry["entry_x"], entry["entry_y"])
+    assert d[j] <= trajectory.obstacles[j][3] + 0.01
+    assert other[3] < d[1 - j] <= other[4]

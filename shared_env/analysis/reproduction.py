@@ -35,7 +35,7 @@ from shared_env.analysis.metrics import collided, min_center_distance
 from shared_env.analysis.rollout import Trajectory, run_episode
 from shared_env.config import ROBOT_PROFILES
 from shared_env.env import SharedControlEnv
-from shared_env.scenarios import PAPER_R_D, PAPER_R_H, Obstacle, Scenario, make_scenario
+from shared_env.scenarios import PAPER_R_D, PAPER_R_H, Scenario, make_scenario
 
 #: Table I of the paper: R_m (m) by start (rows) and beta in (0.01, 0.1, 1.0) (columns).
 PAPER_TABLE_I: dict[str, tuple[float, float, float]] = {
@@ -74,6 +74,7 @@ class Setting:
         heading_noise: std of the heading the filter measures (rad).
         dt: control period (s).
         singular_offset: the singular-line heading offset (rad), controller.singular_offset.
+        step_guard: the discrete-time step guard (controller.step_guard; not in the paper).
     """
 
     name: str
@@ -85,6 +86,7 @@ class Setting:
     heading_noise: float = 0.0
     dt: float = 0.05
     singular_offset: float = 0.5
+    step_guard: bool = True
 
     def config(self, overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
         """The env configuration of this setting with the experiment's ``overrides``."""
@@ -98,7 +100,10 @@ class Setting:
                 "actuator_tau": self.actuator_tau,
                 "heading_noise": self.heading_noise,
             },
-            "controller": {"singular_offset": self.singular_offset},
+            "controller": {
+                "singular_offset": self.singular_offset,
+                "step_guard": self.step_guard,
+            },
         }
         for key, value in (overrides or {}).items():
             config["controller"][key] = value
@@ -146,6 +151,7 @@ SEARCH_BOUNDS: dict[str, tuple[float, float]] = {
     "heading_noise": (0.0, 0.1),
     "dt": (0.02, 0.1),
     "singular_offset": (0.02, 1.0),
+    "step_guard": (0.0, 1.0),  # on above 0.5
 }
 
 
@@ -165,6 +171,7 @@ def setting_from_vector(values: Sequence[float], name: str = "candidate") -> Set
         heading_noise=v["heading_noise"],
         dt=v["dt"],
         singular_offset=v["singular_offset"],
+        step_guard=v["step_guard"] > 0.5,
     )
 
 
@@ -275,9 +282,7 @@ def run_tables(setting: Setting, keep: bool = False) -> Tables:
         table_iii.append(min_center_distance(tr))
         if keep:
             trajectories[f"III_k_a2_{k:g}"] = tr
-    return Tables(
-        setting, table_i, gamma, table_ii, table_ii_collision, table_iii, trajectories
-    )
+    return Tables(setting, table_i, gamma, table_ii, table_ii_collision, table_iii, trajectories)
 
 
 # --- the trends the paper states --------------------------------------------------------------
@@ -293,8 +298,10 @@ def trends(t: Tables) -> list[tuple[str, bool]]:
         ("Table I: R_m grows with beta from Z2", grows_beta["Z2"]),
         ("Table I: R_m grows with beta from Z3", grows_beta["Z3"]),
         ("Table I: R_m grows with the offset from the singular line (Z1 < Z2 < Z3)", offset),
-        ("gamma hardly matters (spread of R_m over gamma < 0.02 m)", max(t.gamma) - min(t.gamma)
-         < 0.02),
+        (
+            "gamma hardly matters (spread of R_m over gamma < 0.02 m)",
+            max(t.gamma) - min(t.gamma) < 0.02,
+        ),
         (
             "Table II: collision (R_m < r_o) at k_a1 = 0.3 and 0.5",
             ii[0] < r_o and ii[1] < r_o,
@@ -347,3 +354,410 @@ def search_paper_robot(
     )
     x = result.x if result.fun <= min(values) else best
     return setting_from_vector(x, "paper-robot"), history
+
+
+def write_search(history: list[dict[str, float]], folder: str | Path) -> Path:
+    """Every evaluation of :func:`search_paper_robot` as CSV in ``folder``."""
+    from shared_env.analysis.io import write_csv
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    return write_csv(folder / "paper_robot_search.csv", history)
+
+
+# --- figures -------------------------------------------------------------------------------
+#: The three trials of Figs. 7-10 in the paper's room: (start, target, key presses). The paper
+#: gives no trial's keys; these press the keys the paper describes: in trial 1 a long
+#: counter-clockwise press that turns the robot back toward obstacle 3 after it leaves M_h, in
+#: trial 2 a clockwise press against the field inside M_d of obstacle 3, in trial 3 a pass
+#: near the singular line of obstacle 1.
+TRIALS: dict[str, tuple[tuple[float, float, float], tuple[float, float], tuple[Any, ...]]] = {
+    "trial1": ((0.5, 1.3, 0.0), (5.0, 0.5), ((4.0, 16.0, "left"),)),
+    "trial2": ((5.0, 0.5, 2.5), (0.5, 2.5), ((3.0, 4.0, "left"), (6.0, 11.0, "right"))),
+    "trial3": ((0.4, 3.98, 0.0), (5.0, 5.0), ((9.0, 10.0, "left"),)),
+}
+#: Overlap cases of Fig. 16 (scenario names).
+OVERLAPS = {"a": "overlap-hysteresis", "b": "overlap-hysteresis-danger", "c": "overlap-danger"}
+FIGURE_DPI = 72
+
+
+def run_trial(name: str) -> Trajectory:
+    """One trial of Figs. 7-10 (default model, :data:`TRIALS`)."""
+    from agents import KeyboardRamp
+
+    start, target, presses = TRIALS[name]
+    scenario = replace(make_scenario("paper-room"), start=start, target=target)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = SharedControlEnv(scenario=scenario, config={"max_steps": 800})
+    try:
+        return run_episode(env, KeyboardRamp(schedule=presses, dt=0.05), seed=SEED)
+    finally:
+        env.close()
+
+
+def run_overlap(name: str) -> Trajectory:
+    """The overlap scenario ``name`` (Fig. 16) with the idle operator, default model."""
+    from agents import Idle
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = SharedControlEnv(scenario=name)
+    try:
+        return run_episode(env, Idle(), seed=SEED)
+    finally:
+        env.close()
+
+
+def _save(fig: Any, folder: Path, stem: str) -> str:
+    from shared_env.viz.figures import save_figure
+
+    save_figure(fig, folder / stem, formats=("png",), dpi=FIGURE_DPI)
+    return f"{folder.name}/{stem}.png"
+
+
+def write_figures(tables: Tables, folder: Path) -> list[tuple[str, str, list[str]]]:
+    """Every figure of Sec. 4 as PNG in ``folder``; (paper figure, what it shows, files)."""
+    from shared_env.viz.figures import theta_tilde_figure, trajectory_figure
+
+    folder.mkdir(parents=True, exist_ok=True)
+    out: list[tuple[str, str, list[str]]] = []
+    trials = {name: run_trial(name) for name in TRIALS}
+    for k, name in enumerate(TRIALS):
+        fig = trajectory_figure(trials[name], 2.0, title=f"Trial {k + 1} (Fig. {7 + k})")
+        out.append(
+            (
+                f"Fig. {7 + k}",
+                f"trial {k + 1}, keyboard input",
+                [_save(fig, folder, f"fig{7 + k}_{name}")],
+            )
+        )
+    files = [
+        _save(
+            trajectory_figure(
+                trials[n], 2.0, arrows=False, goal_points=True, title=f"{n}: goal points"
+            ),
+            folder,
+            f"fig10_{n}_goal_points",
+        )
+        for n in TRIALS
+    ]
+    out.append(("Fig. 10", "goal points (cyan) and entries into M_d (purple)", files))
+    trs = tables.trajectories
+    files = []
+    for start in PAPER_TABLE_I:
+        for beta in TABLE_I_BETAS:
+            title = f"{start}, beta = {beta:g}"
+            fig = trajectory_figure(trs[f"I_{start}_beta{beta:g}"], 2.0, title=title)
+            files.append(_save(fig, folder, f"fig11_{start}_beta{beta:g}"))
+    out.append(("Fig. 11", "Table I runs, idle operator", files))
+    files = [
+        _save(
+            theta_tilde_figure(trs[f"I_Z3_beta{beta:g}"], title=f"Z3, beta = {beta:g}"),
+            folder,
+            f"fig12_Z3_beta{beta:g}",
+        )
+        for beta in TABLE_I_BETAS
+    ]
+    out.append(("Fig. 12", "theta_tilde inside M_d from Z3", files))
+    files = [
+        _save(
+            trajectory_figure(trs[f"gamma_{g:g}"], 2.0, title=f"Z2, gamma = {g:g}"),
+            folder,
+            f"fig13_gamma{g:g}",
+        )
+        for g in GAMMAS
+        if g != 1.0
+    ]
+    out.append(("Fig. 13", "Z2, beta = 1, gamma 0.01 and 0.1", files))
+    files = [
+        _save(
+            trajectory_figure(trs[f"II_k_a1_{k:g}"], 2.0, title=f"k_a1 = {k:g}"),
+            folder,
+            f"fig14_k_a1_{k:g}",
+        )
+        for k in TABLE_II_K_A1
+    ]
+    out.append(("Fig. 14", "Table II runs, left key held from the entry into M_d", files))
+    files = [
+        _save(
+            trajectory_figure(trs[f"III_k_a2_{k:g}"], 2.0, title=f"k_a2 = {k:g}"),
+            folder,
+            f"fig15_k_a2_{k:g}",
+        )
+        for k in TABLE_III_K_A2
+    ]
+    out.append(("Fig. 15", "Table III runs, left key held from the entry into M_d", files))
+    files = []
+    for case, name in OVERLAPS.items():
+        fig = trajectory_figure(
+            run_overlap(name), 2.0, arrows=False, goal_points=True, title=f"Fig. 16{case}: {name}"
+        )
+        files.append(_save(fig, folder, f"fig16{case}_{name}"))
+    out.append(("Fig. 16", "the overlap cases, idle operator", files))
+    return out
+
+
+# --- the report ----------------------------------------------------------------------------
+def _row(cells: Sequence[Any]) -> str:
+    return "| " + " | ".join(str(c) for c in cells) + " |"
+
+
+def _num(value: float) -> str:
+    return f"{value:.4f}"
+
+
+def _diff(value: float) -> str:
+    return f"{value:+.4f}"
+
+
+def _yes(flag: bool) -> str:
+    return "yes" if flag else "no"
+
+
+def _rms_line(what: str, default: Tables, robot: Tables, part: str) -> str:
+    return (
+        f"RMS difference over {what}: default {_num(default.rms(part))} m, "
+        f"paper-robot {_num(robot.rms(part))} m."
+    )
+
+
+def evidence_variants() -> list[Setting]:
+    """The settings of the evidence table: each changes one thing of the two choices."""
+    p = PAPER_ROBOT_SETTING
+    d = DEFAULT_SETTING
+    return [
+        replace(d, name="default without the step guard", step_guard=False),
+        replace(d, name="default with the paper-robot r_d, r_h", r_d=p.r_d, r_h=p.r_h),
+        replace(p, name="paper-robot without the rate limit", omega_max=math.inf),
+        replace(p, name="paper-robot without the actuator lag", actuator_tau=0.0),
+        replace(p, name="paper-robot without heading noise", heading_noise=0.0),
+        replace(p, name="paper-robot with the step guard flipped", step_guard=not p.step_guard),
+    ]
+
+
+def report_text(
+    default: Tables,
+    robot: Tables,
+    evidence: list[Tables],
+    figures: list[tuple[str, str, list[str]]],
+) -> str:
+    """The Markdown of docs/reproduction.md."""
+    lines: list[str] = []
+    add = lines.append
+    add("# Reproducing Sec. 4 of the paper")
+    add("")
+    add("Generated by `python scripts/reproduce_paper.py`; do not edit by hand (a test checks")
+    add("that this file equals the script's output). R_m is Eq. (29), the least distance from")
+    add("the robot to the obstacle centre over the exact arc of every step (m); every episode is")
+    add(f"seeded ({SEED}). 'default' is the environment's default model (the paper's ideal")
+    add("unicycle); 'paper-robot' is the choice of the parameters the paper leaves unstated that")
+    add("comes closest to its tables (the search below).")
+    add("")
+    add("| setting | values |")
+    add("|---|---|")
+    for t in (default, robot):
+        add(_row([t.setting.name, t.setting.describe()]))
+    add("")
+    add("Every run uses `terminate_on_collision=False` (a contact does not end the episode, so")
+    add('R_m below r_o = 0.37 m is measured) and `guarantees="ignore"` (Table II\'s k_a2 = 1 =')
+    add("U_h/2 is on the boundary of Eq. 23). Table I and the gamma sweep use the idle operator:")
+    add("the paper states no key press for them. Tables II and III hold the left arrow key with")
+    add("the paper's ramping keyboard (`keyboard-ramp`, 4 rad/s^2 up to U_h = 2 rad/s) from the")
+    add(f"step the robot first enters M_d, starting from {ADVERSARIAL_START} (the paper's robot")
+    add('entered M_d "from the left" and the left key turns it toward the obstacle), for')
+    add(f"{ADVERSARIAL_DURATION:g} s.")
+    add("")
+    # Table I
+    add("## Table I: R_m by start and beta (gamma = 1, k_a2 = 1)")
+    add("")
+    add(_row(["start", "beta", "paper", "default", "difference", "paper-robot", "difference"]))
+    add("|---|---|---|---|---|---|---|")
+    for z, paper_row in PAPER_TABLE_I.items():
+        for k, beta in enumerate(TABLE_I_BETAS):
+            a, b = default.table_i[z][k], robot.table_i[z][k]
+            add(
+                _row(
+                    [
+                        z,
+                        f"{beta:g}",
+                        _num(paper_row[k]),
+                        _num(a),
+                        _diff(a - paper_row[k]),
+                        _num(b),
+                        _diff(b - paper_row[k]),
+                    ]
+                )
+            )
+    add("")
+    add(_rms_line("Table I", default, robot, "I"))
+    add("")
+    add("### gamma from Z2 (beta = 1; Figs. 13 and 11f)")
+    add("")
+    add(_row(["gamma", "paper", "default", "difference", "paper-robot", "difference"]))
+    add("|---|---|---|---|---|---|")
+    for k, g in enumerate(GAMMAS):
+        a, b = default.gamma[k], robot.gamma[k]
+        add(
+            _row(
+                [
+                    f"{g:g}",
+                    _num(PAPER_GAMMA[k]),
+                    _num(a),
+                    _diff(a - PAPER_GAMMA[k]),
+                    _num(b),
+                    _diff(b - PAPER_GAMMA[k]),
+                ]
+            )
+        )
+    add("")
+    # Table II
+    add(
+        "## Table II: R_m by k_a1 under the persistent adversarial key (beta = gamma = 1, k_a2 = 1)"
+    )
+    add("")
+    add(
+        _row(
+            [
+                "k_a1",
+                "paper",
+                "default",
+                "difference",
+                "contact",
+                "paper-robot",
+                "difference",
+                "contact",
+            ]
+        )
+    )
+    add("|---|---|---|---|---|---|---|---|")
+    for k, gain in enumerate(TABLE_II_K_A1):
+        p = PAPER_TABLE_II[k]
+        a, b = default.table_ii[k], robot.table_ii[k]
+        add(
+            _row(
+                [
+                    f"{gain:g}",
+                    _num(p),
+                    _num(a),
+                    _diff(a - p),
+                    _yes(default.table_ii_collision[k]),
+                    _num(b),
+                    _diff(b - p),
+                    _yes(robot.table_ii_collision[k]),
+                ]
+            )
+        )
+    add("")
+    add(_rms_line("Table II", default, robot, "II"))
+    add("")
+    # Table III
+    add("## Table III: R_m by k_a2 under the persistent adversarial key")
+    add("")
+    add("beta = gamma = 1, k_a1 = 0.7.")
+    add("")
+    add(_row(["k_a2", "paper", "default", "difference", "paper-robot", "difference"]))
+    add("|---|---|---|---|---|---|")
+    for k, gain in enumerate(TABLE_III_K_A2):
+        p = PAPER_TABLE_III[k]
+        a, b = default.table_iii[k], robot.table_iii[k]
+        add(_row([f"{gain:g}", _num(p), _num(a), _diff(a - p), _num(b), _diff(b - p)]))
+    add("")
+    add(_rms_line("Table III", default, robot, "III"))
+    add(_rms_line("Tables I-III", default, robot, "all"))
+    add("")
+    # trends
+    add("## The trends the paper states")
+    add("")
+    add(_row(["trend (Sec. 4.2)", "paper", "default", "paper-robot"]))
+    add("|---|---|---|---|")
+    for (name, a), (_, b) in zip(trends(default), trends(robot), strict=True):
+        add(_row([name, "yes", _yes(a), _yes(b)]))
+    add("")
+    # evidence
+    add("## Why our numbers differ: one change at a time")
+    add("")
+    add(
+        _row(
+            [
+                "setting",
+                "RMS Table I",
+                "RMS Table II",
+                "RMS Table III",
+                "RMS all",
+                "Table II contacts",
+                "Z1 beta 0.01 / 1",
+                "trends held",
+            ]
+        )
+    )
+    add("|---|---|---|---|---|---|---|---|")
+    for t in [default, robot, *evidence]:
+        held = sum(flag for _, flag in trends(t))
+        z1 = f"{t.table_i['Z1'][0]:.3f} / {t.table_i['Z1'][2]:.3f}"
+        add(
+            _row(
+                [
+                    t.setting.name,
+                    _num(t.rms("I")),
+                    _num(t.rms("II")),
+                    _num(t.rms("III")),
+                    _num(t.rms()),
+                    sum(t.table_ii_collision),
+                    z1,
+                    f"{held} of {len(trends(t))}",
+                ]
+            )
+        )
+    add("")
+    add(EXPLANATION)
+    add("")
+    # search
+    add("## The search for paper-robot")
+    add("")
+    add(SEARCH_TEXT)
+    add("")
+    add("Residuals of paper-robot (ours - paper, m):")
+    add("")
+    r = robot.residuals()
+    labels = [f"I {z} beta {b:g}" for z in PAPER_TABLE_I for b in TABLE_I_BETAS]
+    labels += [f"II k_a1 {k:g}" for k in TABLE_II_K_A1] + [
+        f"III k_a2 {k:g}" for k in TABLE_III_K_A2
+    ]
+    add(_row(["row", "residual"]))
+    add("|---|---|")
+    for label, value in zip(labels, r, strict=True):
+        add(_row([label, _diff(float(value))]))
+    add("")
+    # figures
+    add("## Figures (default model)")
+    add("")
+    add(_row(["paper", "what", "ours"]))
+    add("|---|---|---|")
+    for number, what, files in figures:
+        links = " ".join(f"[{Path(f).stem}]({f})" for f in files)
+        add(_row([number, what, links]))
+    add("")
+    for number, _, files in figures:
+        add(f"### {number}")
+        add("")
+        add(" ".join(f"![{Path(f).stem}]({f})" for f in files))
+        add("")
+    return "\n".join(lines)
+
+
+EXPLANATION = ""
+SEARCH_TEXT = ""
+
+
+def write_report(out: str | Path) -> Path:
+    """Run everything and write ``out/reproduction.md`` and ``out/reproduction/*.png``."""
+    from shared_env.analysis.io import atomic_write_bytes
+
+    out = Path(out)
+    default = run_tables(DEFAULT_SETTING, keep=True)
+    robot = run_tables(PAPER_ROBOT_SETTING)
+    evidence = [run_tables(s) for s in evidence_variants()]
+    figures = write_figures(default, out / "reproduction")
+    text = report_text(default, robot, evidence, figures)
+    return atomic_write_bytes(out / "reproduction.md", text.encode())
