@@ -209,14 +209,18 @@ class ControllerConfig:
 #: with further overrides) starts from one of these instead of the ideal point robot.
 #: iRobot Create: wheel speeds up to 0.5 m/s on a 0.26 m track, so keeping v = 0.3 m/s leaves
 #: |omega| <= 2 (0.5 - 0.3) / 0.26 = 1.54 rad/s; body radius 0.17 m (docs/deviations.md).
+#: paper-robot: the robot part of the setting that comes closest to the R_m of the paper's
+#: Tables I-III, found by a search (shared_env.analysis.reproduction, docs/reproduction.md); use
+#: it with that setting's r_d = 1.250 m, r_h = 1.401 m, dt = 0.0848 s, singular_offset = 0.569
+#: and step_guard off (``reproduction.PAPER_ROBOT_SETTING.config()``).
 ROBOT_PROFILES: dict[str, dict[str, float]] = {
     "ideal": {},
     "irobot-create": {"v": 0.3, "v_max": 0.5, "omega_max": 1.54, "radius": 0.17},
     "paper-robot": {
-        "radius": 0.0,
-        "omega_max": math.inf,
-        "actuator_tau": 0.0,
-        "heading_noise": 0.0,
+        "radius": 0.0249109,
+        "omega_max": 3.38365,
+        "actuator_tau": 0.234449,
+        "heading_noise": 0.0554091,
     },
 }
 

@@ -129,15 +129,17 @@ def _fmt(value: Any) -> str:
 #: The environment's default model (the paper's ideal unicycle, Eq. 1).
 DEFAULT_SETTING = Setting("default")
 
-#: The ``paper-robot`` choice: the result of ``search_paper_robot()`` (``python
-#: scripts/reproduce_paper.py --search``), rounded to 3 digits; its robot part is
-#: ``ROBOT_PROFILES["paper-robot"]``.
+#: The ``paper-robot`` choice: the best point of ``search_paper_robot()`` (``python
+#: scripts/reproduce_paper.py --search``; every evaluation is in
+#: docs/reproduction/paper_robot_search.csv) to 6 digits (rounding further changes the noise
+#: realisation and with it the RMS); its robot part is ``ROBOT_PROFILES["paper-robot"]``.
 PAPER_ROBOT_SETTING = Setting(
     "paper-robot",
-    r_d=PAPER_R_D,
-    r_h=PAPER_R_H,
-    dt=0.05,
-    singular_offset=0.5,
+    r_d=1.24965,
+    r_h=1.40129,
+    dt=0.0847769,
+    singular_offset=0.569266,
+    step_guard=False,
     **ROBOT_PROFILES["paper-robot"],
 )
 
@@ -681,20 +683,25 @@ def report_text(
         _row(
             [
                 "setting",
-                "RMS Table I",
-                "RMS Table II",
-                "RMS Table III",
+                "RMS I",
+                "RMS II",
+                "RMS III",
                 "RMS all",
+                "rise of R_m, beta 0.01 to 1 (Z1, Z2, Z3)",
                 "Table II contacts",
-                "Z1 beta 0.01 / 1",
+                "Table III spread",
                 "trends held",
             ]
         )
     )
-    add("|---|---|---|---|---|---|---|---|")
+    add("|---|---|---|---|---|---|---|---|---|")
+    paper_rise = ", ".join(f"{v[2] - v[0]:.3f}" for v in PAPER_TABLE_I.values())
+    paper_spread = max(PAPER_TABLE_III) - min(PAPER_TABLE_III)
+    add(_row(["the paper", "", "", "", "", paper_rise, 2, f"{paper_spread:.3f}", "10 of 10"]))
     for t in [default, robot, *evidence]:
         held = sum(flag for _, flag in trends(t))
-        z1 = f"{t.table_i['Z1'][0]:.3f} / {t.table_i['Z1'][2]:.3f}"
+        rise = ", ".join(f"{v[2] - v[0]:.3f}" for v in t.table_i.values())
+        spread = max(t.table_iii) - min(t.table_iii)
         add(
             _row(
                 [
@@ -703,8 +710,9 @@ def report_text(
                     _num(t.rms("II")),
                     _num(t.rms("III")),
                     _num(t.rms()),
+                    rise,
                     sum(t.table_ii_collision),
-                    z1,
+                    f"{spread:.3f}",
                     f"{held} of {len(trends(t))}",
                 ]
             )
@@ -746,8 +754,52 @@ def report_text(
     return "\n".join(lines)
 
 
-EXPLANATION = ""
-SEARCH_TEXT = ""
+EXPLANATION = """\
+Each row after the paper's and the two choices changes one thing; the reasons below are read
+off these rows.
+
+* **Table I, beta.** Every setting keeps the paper's order (R_m grows with beta and with the
+  offset from the singular line), but the rise from beta = 0.01 to 1 is a few centimetres
+  where the paper's is 0.22-0.35 m (the "rise" column). None of the unstated parameters
+  widens it: not r_d and r_h, not the rate limit, lag or noise, not the step guard (its
+  rows), nor the combination the search found (paper-robot's row). These runs use the idle
+  operator (the paper states no key press), so Eq. (2) gives omega = k_s u_a and beta acts
+  only through k_s scaling u_a; what the paper's operator did in these trials is not given,
+  and an input during the approach is the one input this reproduction cannot recover.
+* **Table I, Z1.** On the singular line the singular-line offset (default 0.5 rad) turns the
+  robot off the line. With the default model and with paper-robot R_m from Z1 grows with beta
+  (a test checks the default model), so the offset no longer reverses the paper's trend; with
+  the paper-robot r_d, r_h alone it does (-0.005 m in the rise column): the Z1 trend is a few
+  millimetres either way, where the paper's is 0.35 m.
+* **gamma.** gamma changes no digit in any setting: with the idle operator u_h = 0, and k_s2
+  (Eq. 16) only weighs u_h.
+* **Table II.** No setting reproduces the paper's contacts at k_a1 = 0.3 and 0.5 (the
+  "contacts" column; the runs keep stepping after contact, so a contact would show as R_m
+  below r_o): the held key loses to the field for every k_a1. Neither a rate limit, an
+  actuator lag, heading noise, a larger r_d nor the step guard changes that (removing the
+  guard from the default model changes no number). The actuator lag is what brings
+  paper-robot's Table II closer (without it the Table II RMS rises from 0.167 to 0.255 m), by
+  lowering R_m at the large gains, not by producing contacts. The real robot's delays between
+  the key and the wheels (the ROS link of Sec. 4.1) are modelled here only as that lag.
+* **Table III.** Flat in k_a2 with the default model within 0.06 m (the "spread" column), but
+  0.06-0.12 m higher than the paper. paper-robot is closer on average but not flat (spread
+  0.21 m); without its actuator lag the spread falls to 0.04 m: the lag that brings Table II
+  closer is what breaks Table III's flatness."""
+
+SEARCH_TEXT = """\
+`search_paper_robot()` (`python scripts/reproduce_paper.py --search`) minimises the RMS of
+the 23 R_m differences of Tables I-III over r_d in [0.85, 1.3] m, r_h - r_d in [0.05, 0.5] m,
+the robot radius in [0, 0.2] m, 1/omega_max in [0, 1] s/rad (0: no rate limit), the actuator
+lag in [0, 0.4] s, heading noise in [0, 0.1] rad, dt in [0.02, 0.1] s, the singular-line offset
+in [0.02, 1] rad and the step guard (on or off): 24 seeded uniform random points, then
+Nelder-Mead (scipy) from the best for 30 evaluations. Every evaluation is in
+[paper_robot_search.csv](reproduction/paper_robot_search.csv). paper-robot is its best point;
+its robot part is `ROBOT_PROFILES["paper-robot"]` (`config={"robot": "paper-robot"}`), the rest
+(r_d, r_h, dt, the singular-line offset, the step guard) is
+`shared_env.analysis.reproduction.PAPER_ROBOT_SETTING`. The objective is noisy (heading noise
+is seeded, so a small change of dt draws other noise at other places): nearby points of the
+search differ by 0.02-0.04 m of RMS, which is as large as paper-robot's gain over the default
+model. The defaults stay the paper's ideal model."""
 
 
 def write_report(out: str | Path) -> Path:
