@@ -528,7 +528,9 @@ def advance(i: int, u_h: float, omega_command: float, a) -> None:
     invalid = not (
         math.isfinite(x) and math.isfinite(y) and math.isfinite(theta) and math.isfinite(omega)
     )
-    terminated = collision or success or out_of_bounds or invalid
+    terminated = (
+        (collision and params[P.END_ON_COLLISION] != 0.0) or success or out_of_bounds or invalid
+    )
     truncated = (not terminated) and step >= params[P.MAX_STEPS]
 
     out[O.OMEGA] = omega
