@@ -2,22 +2,44 @@
 
 Episode i of an evaluation seeded s is the episode a single env reset with seed s + i runs
 (the vector env's convention), so the rates are reproducible and comparable between operators:
-every operator meets the same starts, targets and obstacles.
+every operator meets the same starts, targets and obstacles. Every rate comes with its 95% Wilson
+interval, the mean episode length and the success gap ON - OFF with Student-t intervals
+(:mod:`shared_env.analysis.report`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from shared_env.analysis.report import mean_interval, wilson_interval
 from shared_env.vector import SharedControlVectorEnv
 
 OUTCOMES = ("success", "collision", "out_of_bounds", "timeout")
 
 
-def evaluate(
+@dataclass(frozen=True)
+class EpisodeOutcomes:
+    """Per-episode results of a seeded evaluation, in seed order.
+
+    ``outcome`` holds an index into :data:`OUTCOMES`, ``steps`` the episode lengths;
+    ``squared_intervention`` and ``k_s`` the sums of (omega - u_h)^2 and of k_s over all steps.
+    """
+
+    outcome: np.ndarray
+    steps: np.ndarray
+    squared_intervention: float
+    k_s: float
+
+    def flags(self, name: str) -> np.ndarray:
+        """Boolean per episode: did it end in outcome ``name``."""
+        return self.outcome == OUTCOMES.index(name)
+
+
+def run_episodes(
     operator: Any,
     episodes: int = 200,
     seed: int = 0,
@@ -25,22 +47,18 @@ def evaluate(
     filter: str = "harmonic",  # noqa: A002 - the env's keyword
     config: Mapping[str, Any] | None = None,
     batch: int = 200,
-) -> dict[str, float]:
-    """Run ``episodes`` seeded episodes of ``operator`` and return its outcome rates.
+) -> EpisodeOutcomes:
+    """Run ``episodes`` seeded episodes of ``operator``; the per-episode outcomes.
 
     Episodes run ``batch`` at a time in one vector env; each env runs one episode (its first)
-    and the operator is reset (with the batch's first seed) before each batch. Returned keys:
-    ``episodes``, ``success``, ``collision``, ``out_of_bounds``, ``timeout`` (rates in [0, 1],
-    summing to 1), ``mean_steps``, ``mean_squared_intervention`` (mean of (omega - u_h)^2 over
-    all steps, rad^2/s^2: the quantity the intervention penalty of the reward weighs) and
-    ``mean_k_s``.
+    and the operator is reset (with the batch's first seed) before each batch.
     """
     if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes={episodes!r} is invalid: must be an integer >= 1")
     if not isinstance(batch, int) or batch < 1:
         raise ValueError(f"batch={batch!r} is invalid: must be an integer >= 1")
-    counts = dict.fromkeys(OUTCOMES, 0)
-    steps_total = 0
+    outcome = np.empty(episodes, dtype=np.int64)
+    lengths = np.empty(episodes, dtype=np.int64)
     intervention_total = 0.0
     k_s_total = 0.0
     done_so_far = 0
@@ -70,24 +88,74 @@ def evaluate(
             steps[running] += 1
             for i in np.flatnonzero(ended & running):
                 if final["success"][i]:
-                    counts["success"] += 1
+                    name = "success"
                 elif final["collision"][i]:
-                    counts["collision"] += 1
+                    name = "collision"
                 elif final["out_of_bounds"][i]:
-                    counts["out_of_bounds"] += 1
+                    name = "out_of_bounds"
                 else:
-                    counts["timeout"] += 1
+                    name = "timeout"
+                outcome[done_so_far + i] = OUTCOMES.index(name)
             running &= ~ended
         env.close()
-        steps_total += int(steps.sum())
+        lengths[done_so_far : done_so_far + n] = steps
         done_so_far += n
+    return EpisodeOutcomes(outcome, lengths, intervention_total, k_s_total)
+
+
+def summarise_outcomes(outcomes: EpisodeOutcomes) -> dict[str, float]:
+    """Rates with 95% intervals from per-episode outcomes.
+
+    Keys: ``episodes``; for each outcome of :data:`OUTCOMES` its rate (in [0, 1], the rates
+    summing to 1) and its Wilson interval ``<outcome>_low`` / ``<outcome>_high``;
+    ``mean_steps`` with its Student-t interval ``mean_steps_low`` / ``mean_steps_high``;
+    ``mean_squared_intervention`` (mean of (omega - u_h)^2 over all steps, rad^2/s^2: the
+    quantity the intervention penalty of the reward weighs) and ``mean_k_s``.
+    """
+    episodes = int(outcomes.outcome.size)
     result: dict[str, float] = {"episodes": episodes}
     for key in OUTCOMES:
-        result[key] = counts[key] / episodes
-    result["mean_steps"] = steps_total / episodes
-    result["mean_squared_intervention"] = intervention_total / max(steps_total, 1)
-    result["mean_k_s"] = k_s_total / max(steps_total, 1)
+        count = int(outcomes.flags(key).sum())
+        low, high = wilson_interval(count, episodes)
+        result[key] = count / episodes
+        result[f"{key}_low"] = low
+        result[f"{key}_high"] = high
+    mean, low, high, _ = mean_interval(outcomes.steps.astype(np.float64))
+    result["mean_steps"] = mean
+    result["mean_steps_low"] = low
+    result["mean_steps_high"] = high
+    total_steps = max(int(outcomes.steps.sum()), 1)
+    result["mean_squared_intervention"] = outcomes.squared_intervention / total_steps
+    result["mean_k_s"] = outcomes.k_s / total_steps
     return result
+
+
+def evaluate(
+    operator: Any,
+    episodes: int = 200,
+    seed: int = 0,
+    scenario: str = "paper-room",
+    filter: str = "harmonic",  # noqa: A002 - the env's keyword
+    config: Mapping[str, Any] | None = None,
+    batch: int = 200,
+) -> dict[str, float]:
+    """Run ``episodes`` seeded episodes of ``operator`` and return its outcome rates with 95%
+    confidence intervals (:func:`run_episodes`, then :func:`summarise_outcomes`)."""
+    return summarise_outcomes(
+        run_episodes(operator, episodes, seed, scenario, filter, config, batch)
+    )
+
+
+def paired_gap(on: np.ndarray, off: np.ndarray) -> tuple[float, float, float]:
+    """(mean, low, high) of success ON minus success OFF over the same seeded episodes.
+
+    The episodes are paired (the same seed with and without the filter), so the interval is the
+    Student-t 95% interval of the per-episode differences (each -1, 0 or 1); it has zero width
+    when every episode differs the same way.
+    """
+    differences = on.astype(np.float64) - off.astype(np.float64)
+    mean, low, high, _ = mean_interval(differences)
+    return mean, low, high
 
 
 #: k_a2 values of the adversary rows: below and above U_h / 2 = 1 (Eq. 23 asks k_a2 > U_h/2).
@@ -143,27 +211,72 @@ def evaluation_rows(
         for label, filter_name, overrides in conditions(adversarial, config)
     ]
     rows: list[dict[str, Any]] = []
+    success: dict[tuple[str, str], np.ndarray] = {}
     for name, op, label, filter_name, overrides in tqdm(
         jobs, disable=not progress, desc="evaluate"
     ):
-        result = evaluate(
+        outcomes = run_episodes(
             op, episodes, seed=seed, scenario=scenario, filter=filter_name, config=overrides
         )
-        rows.append({"operator": name, "condition": label, **result})
-    by_key = {(r["operator"], r["condition"]): r for r in rows}
+        success[(name, label)] = outcomes.flags("success")
+        rows.append({"operator": name, "condition": label, **summarise_outcomes(outcomes)})
     for row in rows:
-        off = by_key[(row["operator"], "filter off")]["success"]
-        on = by_key[(row["operator"], f"filter on, k_a2={K_A2_ABOVE}")]["success"]
-        row["lean_on_filter_gap"] = on - off
+        off = success[(row["operator"], "filter off")]
+        on = success[(row["operator"], f"filter on, k_a2={K_A2_ABOVE}")]
+        gap, low, high = paired_gap(on, off)
+        row["lean_on_filter_gap"] = gap
+        row["lean_on_filter_gap_low"] = low
+        row["lean_on_filter_gap_high"] = high
     return rows
 
 
-def markdown_table(rows: list[dict[str, Any]], columns: list[str]) -> str:
-    """Rows as a GitHub Markdown table (floats to 3 decimals)."""
+#: The evaluation table's columns: (key, heading, kind). A "rate" is shown in percent with its
+#: Wilson interval, a "gap" in percentage points with its paired interval, "steps" as a mean
+#: number of steps with its Student-t interval.
+TABLE_COLUMNS = (
+    ("operator", "operator", "text"),
+    ("condition", "condition", "text"),
+    ("episodes", "n", "text"),
+    ("success", "success %", "rate"),
+    ("collision", "collision %", "rate"),
+    ("out_of_bounds", "out of bounds %", "rate"),
+    ("timeout", "timeout %", "rate"),
+    ("lean_on_filter_gap", "success gap ON - OFF (points)", "gap"),
+    ("mean_steps", "mean steps", "steps"),
+)
 
-    def cell(value: Any) -> str:
-        return f"{value:.3f}" if isinstance(value, float) else str(value)
 
-    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-    lines += ["| " + " | ".join(cell(row[c]) for c in columns) + " |" for row in rows]
+def format_cell(row: Mapping[str, Any], key: str, kind: str) -> str:
+    """One table cell: the value and, for numbers, its 95% interval ``value [low, high]``."""
+    if kind == "text":
+        return str(row[key])
+    value, low, high = row[key], row.get(f"{key}_low"), row.get(f"{key}_high")
+    if kind in ("rate", "gap"):
+        scale, digits = 100.0, 1
+    else:
+        scale, digits = 1.0, 0
+    text = f"{value * scale:.{digits}f}"
+    if low is None or high is None or not (np.isfinite(low) and np.isfinite(high)):
+        return text
+    return f"{text} [{low * scale:.{digits}f}, {high * scale:.{digits}f}]"
+
+
+def markdown_table(
+    rows: list[dict[str, Any]], columns: Sequence[tuple[str, str, str]] = TABLE_COLUMNS
+) -> str:
+    """Rows as a GitHub Markdown table: each number with its 95% confidence interval, rates in
+    percent to one decimal, steps to the nearest step."""
+    lines = ["| " + " | ".join(head for _, head, _ in columns) + " |"]
+    lines.append("|" + "".join("---|" if kind == "text" else "--:|" for _, _, kind in columns))
+    for row in rows:
+        lines.append("| " + " | ".join(format_cell(row, k, kind) for k, _, kind in columns) + " |")
     return "\n".join(lines) + "\n"
+
+
+#: What the table's intervals are, for the text under it.
+TABLE_NOTE = (
+    "Each number: value [95% confidence interval]. Rates: Wilson score intervals. The success "
+    "gap is success with the filter ON (k_a2 = 1.2) minus success with it OFF over the same "
+    "seeded episodes: a Student-t interval of the paired per-episode differences. Mean steps: "
+    "Student-t interval."
+)

@@ -34,7 +34,6 @@ import numpy as np
 import stable_baselines3 as sb3
 import torch
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import BaseCallback
 
 import shared_env
 from agents.sb3 import SB3VecEnv
@@ -137,28 +136,6 @@ def choose_threads(requested: int | None = None) -> int:
     return threads
 
 
-class ProgressBar(BaseCallback):
-    """A tqdm bar over the environment steps of ``learn``."""
-
-    def __init__(self, total: int, description: str = "training") -> None:
-        super().__init__()
-        self.total = total
-        self.description = description
-        self.bar: Any = None
-
-    def _on_training_start(self) -> None:
-        from tqdm.auto import tqdm
-
-        self.bar = tqdm(total=self.total, desc=self.description, unit="step", smoothing=0.1)
-
-    def _on_step(self) -> bool:
-        self.bar.update(self.training_env.num_envs)
-        return True
-
-    def _on_training_end(self) -> None:
-        self.bar.close()
-
-
 def make_training_env(spec: TrainSpec) -> SB3VecEnv:
     """The batched env a spec trains on."""
     reference = GoalSeeking() if spec.naturalness > 0 else None
@@ -203,11 +180,8 @@ def train(
         tensorboard_log=None if tensorboard is None else str(tensorboard),
         **ppo_kwargs,
     )
-    rollout = int(ppo_kwargs.get("n_steps", 2048)) * spec.num_envs
-    planned = -(-spec.total_steps // rollout) * rollout  # learn() runs whole rollouts
-    callbacks = [ProgressBar(planned, name)] if progress else []
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    model.learn(total_timesteps=spec.total_steps, callback=callbacks, tb_log_name=name)
+    model.learn(total_timesteps=spec.total_steps, progress_bar=progress, tb_log_name=name)
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     out.mkdir(parents=True, exist_ok=True)
     model_path = out / f"{name}.zip"

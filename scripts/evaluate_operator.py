@@ -2,8 +2,9 @@
 
 For each operator: success / collision / out-of-bounds / timeout rates with the filter OFF and
 ON (default gains, k_a2 = 1.2 > U_h/2); adversaries also against k_a2 = 0.8 < U_h/2. The
-lean-on-the-filter gap is success ON minus success OFF. Episodes run on the batched env; every
-operator meets the same seeded episodes.
+lean-on-the-filter gap is success ON minus success OFF. Every number has its 95% confidence
+interval (Wilson for rates). Episodes run on the batched env; every operator meets the same
+seeded episodes.
 
 Writes <out>/evaluation.csv, <out>/evaluation.md and <out>/evaluation.json (the settings).
 
@@ -19,7 +20,7 @@ from pathlib import Path
 
 import shared_env
 from agents import OPERATORS, PPO_MODELS, make_operator
-from agents.evaluation import OUTCOMES, evaluation_rows, markdown_table
+from agents.evaluation import TABLE_NOTE, evaluation_rows, markdown_table
 from shared_env.analysis.io import atomic_write_text, write_csv, write_json
 from shared_env.analysis.paths import argument_type, output_folder
 from shared_env.config import EnvConfig, overrides_from_text
@@ -74,16 +75,14 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         raise SystemExit(str(error)) from error
     rows = evaluation_rows(operators, args.episodes, args.seed, args.scenario, config=overrides)
-    columns = ["operator", "condition", *OUTCOMES, "lean_on_filter_gap", "mean_steps"]
-    table = markdown_table(rows, columns)
+    table = markdown_table(rows)
     print(table)
     out = Path(args.out)
     write_csv(out / "evaluation.csv", rows)
     atomic_write_text(
         out / "evaluation.md",
         f"# Operator evaluation on {args.scenario}\n\n{args.episodes} seeded episodes per row "
-        f"(seeds {args.seed}..{args.seed + args.episodes - 1}); lean_on_filter_gap = success "
-        "with the filter ON (k_a2 = 1.2) minus success with it OFF.\n\n" + table,
+        f"(seeds {args.seed}..{args.seed + args.episodes - 1}). {TABLE_NOTE}\n\n" + table,
     )
     write_json(
         out / "evaluation.json",

@@ -20,11 +20,17 @@ pytest.importorskip("imageio_ffmpeg")
 
 
 from shared_env.viz.figures import (  # noqa: E402
+    BOUNDARY_COLOUR,
+    HYSTERESIS_COLOUR,
+    compact_numbers,
     decision_times,
+    label_position,
     mark_outliers,
+    merge_points,
     poses_before_steps,
     save_figure,
     theta_tilde_figure,
+    thin_arrows,
     trajectory_figure,
     visits,
     write_episode_figures,
@@ -72,21 +78,65 @@ def test_trajectory_figure_draws_paper_elements(adversarial_episode):
     ax = fig.axes[0]
     yellow = [p for p in ax.patches if p.get_facecolor()[:3] == matplotlib.colors.to_rgb("#f0c81e")]
     assert len(yellow) == len(trajectory.obstacles)
+    to_rgb = matplotlib.colors.to_rgb
+    dashed = [p for p in ax.patches if p.get_linestyle() == "--"]
     dotted = [p for p in ax.patches if p.get_linestyle() == ":"]
-    assert len(dotted) == 2 * len(trajectory.obstacles)
+    assert len(dashed) == len(dotted) == len(trajectory.obstacles)  # M_d and M_h, one each
+    assert {p.get_edgecolor()[:3] for p in dashed} == {to_rgb(BOUNDARY_COLOUR)}
+    assert {p.get_edgecolor()[:3] for p in dotted} == {to_rgb(HYSTERESIS_COLOUR)}
     (quiver,) = ax.collections
-    assert len(quiver.U) > 10  # u_h arrows along the path
+    bases = quiver.get_offsets()
+    assert len(bases) > 3  # u_h arrows along the path
+    gaps = np.hypot(*(bases[:, None, :] - bases[None, :, :]).transpose(2, 0, 1))
+    assert gaps[np.triu_indices(len(bases), 1)].min() >= 0.3  # thinned: none piled up
     boxes = [t for t in ax.texts if t.get_bbox_patch() is not None]
-    assert len(boxes) == 2 * len(trajectory.goal_events) > 0
+    assert 0 < len(boxes) <= 2 * len(trajectory.goal_events)
+    numbers = " ".join(t.get_text() for t in boxes)
+    for n in range(1, len(trajectory.goal_events) + 1):
+        assert str(n) in numbers
+    labels = [t for t in ax.texts if t.get_bbox_patch() is None]
+    path = np.column_stack([trajectory.column("x"), trajectory.column("y")])
+    for text in labels:  # obstacle numbers are clear of the path
+        x, y = text.get_position()
+        assert np.min(np.hypot(path[:, 0] - x, path[:, 1] - y)) > 0.1
+
+
+def test_thin_arrows_keeps_bases_apart_in_order():
+    rows = np.array([[0, 0, 1, 0], [0.1, 0, 1, 0], [0.5, 0, 1, 0], [0.05, 0.05, 1, 0.0]])
+    assert thin_arrows(rows, 0.3).tolist() == [[0, 0, 1, 0], [0.5, 0, 1, 0]]
+    assert len(thin_arrows(rows[:0], 0.3)) == 0
+
+
+def test_goal_markers_merge_when_they_coincide():
+    points = [(0.0, 0.0), (2.0, 0.0), (0.05, 0.0), (2.0, 0.1), (0.0, 0.02)]
+    assert merge_points(points, 0.2) == [[0, 2, 4], [1, 3]]
+    assert compact_numbers([4]) == "4"
+    assert compact_numbers([1, 3, 5]) == "1,3,5"
+    assert compact_numbers([1, 3, 5, 7, 9]) == "1..9 (5)"
+
+
+def test_obstacle_label_moves_off_a_path_through_the_centre():
+    far = np.array([[5.0, 5.0], [6.0, 5.0]])
+    assert label_position((0.0, 0.0), 0.4, 1.0, far) == (0.0, 0.0)
+    through = np.column_stack([np.linspace(-2, 2, 50), np.zeros(50)])
+    x, y = label_position((0.0, 0.0), 0.4, 1.0, through)
+    assert np.hypot(x, y) > 1.0 and abs(y) > 0.5
 
 
 def test_theta_tilde_figure_plots_only_time_in_danger(adversarial_episode):
     trajectory, _ = adversarial_episode
     fig = theta_tilde_figure(trajectory)
-    lines = [line for line in fig.axes[0].lines if line.get_label().startswith("stay")]
+    ax = fig.axes[0]
+    lines = [line for line in ax.lines if str(line.get_gid()).startswith("stay")]
     zone = trajectory.column("zone")
+    runs = visits(zone == "danger")
     assert sum(len(line.get_xdata()) for line in lines) == int(np.sum(zone == "danger"))
-    assert len(lines) == len(visits(zone == "danger"))
+    assert len(lines) == len(runs)
+    obstacles = {int(trajectory.column("active_obstacle")[a]) for a, _ in runs}
+    entries = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert len(entries) == len(obstacles)  # one legend entry per obstacle, not per stay
+    assert all(e.startswith("obstacle ") for e in entries)
+    assert "Fig" not in ax.get_title()
 
 
 def test_theta_tilde_figure_says_when_the_robot_never_entered_danger(tmp_path):
@@ -127,10 +177,10 @@ def test_outliers_are_marked_not_hidden():
     mark_outliers(ax, t, values)
     low, high = ax.get_ylim()
     assert -10 < low < -1 and 1 < high < 10
-    assert any("-2000" in text.get_text() for text in ax.texts)
+    assert "-2e+03" in ax.get_title(loc="right") and "1 samples" in ax.get_title(loc="right")
     plain = fig.add_subplot(2, 1, 2)
     mark_outliers(plain, t, np.sin(t))
-    assert not plain.texts
+    assert not plain.get_title(loc="right")
 
 
 # --- video ------------------------------------------------------------------------------------

@@ -496,7 +496,6 @@ for _metric in (
         "rad/s",
         "mean |omega_command - u_h|",
         _from(_intervention_group, "mean_abs_intervention"),
-        in_table=True,
     ),
     Metric(
         "integrated_abs_intervention",
@@ -506,7 +505,7 @@ for _metric in (
         "sum of |omega_command - u_h| dt",
         _from(_intervention_group, "integrated_abs_intervention"),
     ),
-    Metric("mean_k_s", "lower", False, "", "mean allocation k_s", mean_allocation, in_table=True),
+    Metric("mean_k_s", "lower", False, "", "mean allocation k_s", mean_allocation),
     Metric(
         "full_authority_fraction",
         "higher",
@@ -515,7 +514,7 @@ for _metric in (
         "fraction of steps with k_s = 0 (omega = u_h by construction)",
         full_authority_fraction,
     ),
-    Metric("hunting", "lower", False, "", "entries into a danger set M_d", hunting, in_table=True),
+    Metric("hunting", "lower", False, "", "entries into a danger set M_d", hunting),
     Metric(
         "omega_sign_changes_per_s",
         "lower",
@@ -523,7 +522,6 @@ for _metric in (
         "1/s",
         "sign changes of the applied omega per second",
         _from(_chattering_group, "omega_sign_changes_per_s"),
-        in_table=True,
     ),
     Metric(
         "omega_rate_rms",
@@ -564,7 +562,6 @@ for _metric in (
         "",
         "activations whose heading error outlived the bound + one step",
         _from(_convergence_group, "convergence_bound_violations"),
-        in_table=True,
     ),
     Metric(
         "infeasible_steps",
@@ -581,7 +578,6 @@ for _metric in (
         "",
         "steps whose command came from the filter's fallback rule",
         lambda view: fallback_counts(view)["fallback_steps"],
-        in_table=True,
     ),
     Metric(
         "filter_time_us",
@@ -590,7 +586,6 @@ for _metric in (
         "us",
         "wall time of one direct filter call (Python call overhead included)",
         _filter_time_us,
-        in_table=True,
         timing=True,
     ),
 ):

@@ -5,7 +5,8 @@ For each metric of the registry :data:`shared_env.analysis.metrics.METRICS` a gr
 mean, a 95% confidence interval and its worst episode:
 
 * rates of yes/no outcomes (collision, success): the Wilson score interval
-  ``(p + z^2/2n +- z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)``, z = 1.959964;
+  ``(p + z^2/2n +- z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)``, z = 1.959964
+  (``scipy.stats.binomtest(...).proportion_ci(method="wilson")``);
 * other metrics: the Student-t interval ``mean +- t_{0.975, n-1} s / sqrt(n)`` (s the sample
   standard deviation; no interval for n = 1); NaN values (e.g. time to target without success)
   are left out and the count used is reported.
@@ -27,73 +28,28 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy import stats
 
 from shared_env.analysis.io import atomic_write_bytes, atomic_write_text
 from shared_env.analysis.metrics import CELL_COLUMNS, METRICS, VARIANT_COLUMN, Metric
 
 #: Two-sided 95% normal quantile.
-Z_95 = 1.959963984540054
-
-#: t_{0.975, df} for df = 1..30 (standard tables); larger df use the Cornish-Fisher expansion.
-_T_975 = (
-    12.706204736,
-    4.302652730,
-    3.182446305,
-    2.776445105,
-    2.570581836,
-    2.446911851,
-    2.364624252,
-    2.306004135,
-    2.262157163,
-    2.228138852,
-    2.200985160,
-    2.178812830,
-    2.160368656,
-    2.144786688,
-    2.131449546,
-    2.119905299,
-    2.109815578,
-    2.100922040,
-    2.093024054,
-    2.085963447,
-    2.079613845,
-    2.073873068,
-    2.068657610,
-    2.063898562,
-    2.059538553,
-    2.055529439,
-    2.051830516,
-    2.048407142,
-    2.045229642,
-    2.042272456,
-)
+Z_95 = float(stats.norm.ppf(0.975))
 
 
 def t_critical(df: int) -> float:
     """The 0.975 quantile of Student's t with ``df`` degrees of freedom (df >= 1)."""
     if df < 1:
         raise ValueError(f"df={df!r} is invalid: must be >= 1")
-    if df <= len(_T_975):
-        return _T_975[df - 1]
-    z = Z_95
-    g1 = (z**3 + z) / 4.0
-    g2 = (5 * z**5 + 16 * z**3 + 3 * z) / 96.0
-    g3 = (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / 384.0
-    g4 = (79 * z**9 + 776 * z**7 + 1482 * z**5 - 1920 * z**3 - 945 * z) / 92160.0
-    return z + g1 / df + g2 / df**2 + g3 / df**3 + g4 / df**4
+    return float(stats.t.ppf(0.975, df))
 
 
 def wilson_interval(successes: int, n: int) -> tuple[float, float]:
-    """95% Wilson score interval of a proportion successes / n."""
+    """95% Wilson score interval of a proportion successes / n (no continuity correction)."""
     if n < 1 or not 0 <= successes <= n:
         raise ValueError(f"successes={successes!r}, n={n!r} are invalid: need 0 <= successes <= n")
-    p = successes / n
-    z2 = Z_95 * Z_95
-    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
-    half = Z_95 / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
-    low = 0.0 if successes == 0 else max(0.0, centre - half)
-    high = 1.0 if successes == n else min(1.0, centre + half)
-    return low, high
+    interval = stats.binomtest(int(successes), int(n)).proportion_ci(0.95, method="wilson")
+    return float(interval.low), float(interval.high)
 
 
 def mean_interval(values: Sequence[float]) -> tuple[float, float, float, int]:
@@ -164,7 +120,8 @@ def _number(value: float) -> str:
 
 
 def markdown_table(summary: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> str:
-    """The summary as a Markdown table: "mean [95% CI] (worst)" per metric."""
+    """The summary as a Markdown table of the headline metrics (those flagged ``in_table``):
+    "mean [95% CI] (worst)" per metric. Every metric is in ``summary.csv``."""
     table = [name for name, metric in METRICS.items() if metric.in_table]
     head = [*CELL_COLUMNS, *axes, "n", "guarantees", *table]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -183,52 +140,192 @@ def markdown_table(summary: Sequence[Mapping[str, Any]], axes: Sequence[str]) ->
         lines.append("| " + " | ".join(cells) + " |")
     legend = (
         "\nEach cell: mean [95% CI] (worst episode). Collision and success are rates with Wilson "
-        "intervals; the others use Student-t intervals. filter_time_us is the wall time of one "
-        "direct filter call (Python call overhead included). guarantees: the filter claims the "
+        "intervals; the others use Student-t intervals. guarantees: the filter claims the "
         "paper's guarantees and the configuration meets Eq. (23), corrected Eq. (28), unbounded "
-        "rate and the danger-radius condition.\n"
+        "rate and the danger-radius condition. Every other metric (intervention size, k_s, "
+        "hunting, convergence, fallback steps, filter time, ...) is in summary.csv with its "
+        "interval and worst case.\n"
     )
     return "\n".join(lines) + "\n" + legend
 
 
+def obstacle_radii(scenario: str) -> list[float]:
+    """The distinct r_o of a scenario's fixed obstacles ([] when it has none or is unknown)."""
+    from shared_env.analysis.benchmark import parse_scenario
+
+    try:
+        obstacles = parse_scenario(scenario).obstacles
+    except (ValueError, KeyError, TypeError):
+        return []
+    return sorted({round(float(o.r_o), 6) for o in obstacles})
+
+
+def _signature(row: Mapping[str, Any]) -> tuple:
+    """A group's metric values, leaving out clock-measured ones: equal signatures mean the
+    same episodes."""
+    values = []
+    for name, metric in METRICS.items():
+        if metric.timing:
+            continue
+        for part in ("mean", "worst", "n"):
+            value = row.get(f"{name}_{part}")
+            values.append("nan" if isinstance(value, float) and math.isnan(value) else value)
+    return tuple(values)
+
+
+def repeated_cells(
+    summary: Sequence[Mapping[str, Any]], axes: Sequence[str]
+) -> dict[int, tuple[str, Any]]:
+    """Groups that repeat another group because their filter ignores one axis.
+
+    A group is a repeat when a group listed before it, with the same filter, operator and
+    scenario and differing in exactly one axis, has the same metric values (clock-measured
+    metrics left out): the same episodes. Returns {index of the repeat: (axis, the value of
+    that axis in the group it repeats)}.
+    """
+    repeats: dict[int, tuple[str, Any]] = {}
+    first_seen: dict[tuple, int] = {}
+    for i, row in enumerate(summary):
+        key = (tuple(row[c] for c in CELL_COLUMNS), _signature(row))
+        for j in [first_seen[key]] if key in first_seen else []:
+            differing = [a for a in axes if summary[j][a] != row[a]]
+            if len(differing) == 1:
+                repeats[i] = (differing[0], summary[j][differing[0]])
+        first_seen.setdefault(key, i)
+    return repeats
+
+
+def _axis_label(axis: str) -> str:
+    return axis.removeprefix("robot.")
+
+
 def summary_figure(summary: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> bytes:
-    """PNG: collision rate (Wilson 95% CI) and R_m (mean, t 95% CI, worst) per group."""
+    """PNG: heatmaps of the collision rate (Wilson 95% CI) and of R_m (worst episode, mean).
+
+    One row of panels per operator (and scenario); in each panel one row per filter and one
+    column per configuration (variant and axis values). R_m is coloured on a diverging scale
+    centred on r_o, marked on its colour bar: red cells had an episode closer than r_o to an
+    obstacle centre. A group whose filter ignores an axis (same episodes as the group one axis
+    value earlier) is drawn once: the repeat is a grey cell naming the value it repeats.
+    """
     import matplotlib
 
     matplotlib.use("Agg", force=False)
+    from matplotlib.colors import TwoSlopeNorm
     from matplotlib.figure import Figure
 
-    labels = []
-    for row in summary:
-        label = f"{row['filter']} / {row['operator']}"
-        extra = ", ".join(f"{a}={row[a]}" for a in axes)
-        if len(summary) and len({r["scenario"] for r in summary}) > 1:
-            label += f" / {row['scenario']}"
-        labels.append(label + (f"\n{extra}" if extra else ""))
-    y = np.arange(len(summary))
-    height = max(3.0, 0.42 * len(summary) + 1.2)
-    figure = Figure(figsize=(11, height), layout="constrained")
-    left, right = figure.subplots(1, 2, sharey=True)
-    rate = np.array([r["collision_mean"] for r in summary])
-    low = np.array([r["collision_ci_low"] for r in summary])
-    high = np.array([r["collision_ci_high"] for r in summary])
-    left.barh(y, rate, xerr=[rate - low, high - rate], color="tab:red", alpha=0.7, capsize=3)
-    left.set_xlim(0, 1)
-    left.set_xlabel("collision rate (95% Wilson CI)")
-    left.set_yticks(y, labels, fontsize=7)
-    left.invert_yaxis()
-    mean = np.array([r["R_m_mean"] for r in summary])
-    r_low = np.array([r["R_m_ci_low"] for r in summary])
-    r_high = np.array([r["R_m_ci_high"] for r in summary])
-    err = np.nan_to_num(np.vstack([mean - r_low, r_high - mean]))
-    right.errorbar(mean, y, xerr=err, fmt="o", color="tab:blue", capsize=3, label="mean, 95% CI")
-    right.plot([r["R_m_worst"] for r in summary], y, "x", color="k", label="worst episode")
-    right.set_xlabel("R_m (Eq. 29): least distance to an obstacle centre (m)")
-    right.legend(fontsize=7, loc="lower right")
-    for axis in (left, right):
-        axis.grid(alpha=0.3)
+    filters = list(dict.fromkeys(r["filter"] for r in summary))
+    facets = list(dict.fromkeys((r["operator"], r["scenario"]) for r in summary))
+    conditions = list(dict.fromkeys(tuple(r[a] for a in axes) for r in summary))
+    repeats = repeated_cells(summary, axes)
+    scenarios = list(dict.fromkeys(r["scenario"] for r in summary))
+    radii = sorted({r for name in scenarios for r in obstacle_radii(name)})
+    counts = sorted({int(r["episodes"]) for r in summary})
+    n_text = f"n = {counts[0]}" if len(counts) == 1 else f"n = {counts[0]}-{counts[-1]}"
+
+    def column_label(condition: tuple) -> str:
+        return "\n".join(f"{_axis_label(a)}={v}" for a, v in zip(axes, condition, strict=True))
+
+    n_cols = max(len(conditions), 1)
+    cell_w = 0.95 if n_cols <= 6 else 0.72
+    label_w = 0.09 * max(len(f) for f in filters) + 0.6
+    panel_w = cell_w * n_cols + label_w
+    panel_h = 0.34 * len(filters) + 0.5 + 0.16 * max(len(axes), 1)
+    figure = Figure(figsize=(2 * panel_w + 1.4, panel_h * len(facets) + 1.1), layout="constrained")
+    grid = figure.subplots(len(facets), 2, squeeze=False)
+    worst = np.array([r["R_m_worst"] for r in summary], dtype=float)
+    finite = worst[np.isfinite(worst)]
+    centre = radii[0] if len(radii) == 1 else float(np.median(finite)) if finite.size else 1.0
+    low = min([centre - 0.05, *finite])
+    high = max([centre + 0.05, *finite])
+    norm = TwoSlopeNorm(vcenter=centre, vmin=low, vmax=high)
+    index = {
+        (r["filter"], r["operator"], r["scenario"], tuple(r[a] for a in axes)): i
+        for i, r in enumerate(summary)
+    }
+    images = []
+    for (operator, scenario), (left, right) in zip(facets, grid, strict=True):
+        rate = np.full((len(filters), n_cols), np.nan)
+        r_m = np.full((len(filters), n_cols), np.nan)
+        for fi, name in enumerate(filters):
+            for ci, condition in enumerate(conditions):
+                i = index.get((name, operator, scenario, condition))
+                if i is None or i in repeats:
+                    continue
+                rate[fi, ci] = summary[i]["collision_mean"]
+                r_m[fi, ci] = summary[i]["R_m_worst"]
+        images.append(left.imshow(rate, cmap="Reds", vmin=0, vmax=1, aspect="auto"))
+        images.append(right.imshow(r_m, cmap="RdBu", norm=norm, aspect="auto"))
+        for fi, name in enumerate(filters):
+            for ci, condition in enumerate(conditions):
+                i = index.get((name, operator, scenario, condition))
+                for axis in (left, right):
+                    if i is None or i in repeats:
+                        axis.add_patch(
+                            matplotlib.patches.Rectangle(
+                                (ci - 0.5, fi - 0.5), 1, 1, facecolor="0.93", edgecolor="white"
+                            )
+                        )
+                if i is None:
+                    continue
+                if i in repeats:
+                    axis_name, value = repeats[i]
+                    text = f"as {_axis_label(axis_name)}={value}"
+                    for axis in (left, right):
+                        axis.text(ci, fi, text, ha="center", va="center", fontsize=6, color="0.45")
+                    continue
+                row = summary[i]
+                p = row["collision_mean"]
+                left.text(
+                    ci,
+                    fi,
+                    f"{100 * p:.0f}% [{100 * row['collision_ci_low']:.0f}, "
+                    f"{100 * row['collision_ci_high']:.0f}]",
+                    ha="center",
+                    va="center",
+                    fontsize=6.5,
+                    color="white" if p > 0.55 else "black",
+                )
+                value = row["R_m_worst"]
+                dark = abs(norm(value) - 0.5) > 0.35 if math.isfinite(value) else False
+                right.text(
+                    ci,
+                    fi,
+                    f"{_number(value)} ({_number(row['R_m_mean'])})",
+                    ha="center",
+                    va="center",
+                    fontsize=6.5,
+                    color="white" if dark else "black",
+                )
+        for axis, what in (
+            (left, "collision rate [95% Wilson CI]"),
+            (right, "R_m (m): worst episode (mean)"),
+        ):
+            axis.set_yticks(range(len(filters)), filters, fontsize=7.5)
+            axis.set_xticks(range(n_cols), [column_label(c) for c in conditions], fontsize=6.5)
+            axis.xaxis.tick_top()
+            axis.tick_params(length=0)
+            axis.set_xlabel(what, fontsize=8)
+            axis.set_ylabel(f"operator: {operator}", fontsize=8, fontweight="bold")
+            for edge in axis.spines.values():
+                edge.set_visible(False)
+    figure.colorbar(images[0], ax=grid[:, 0], shrink=0.6, label="collision rate")
+    r_o_text = ", ".join(f"{r:g}" for r in radii)
+    bar = figure.colorbar(
+        images[1],
+        ax=grid[:, 1],
+        shrink=0.6,
+        label=f"worst R_m (m); black line: r_o = {r_o_text} m" if radii else "worst R_m (m)",
+    )
+    for radius in radii:
+        bar.ax.axhline(radius, color="k", lw=2.0)
+    figure.suptitle(
+        f"Benchmark on {', '.join(scenarios)}: collision rate and R_m (Eq. 29) per filter; "
+        f"{n_text} episodes per cell. R_m below r_o (red) is a collision.",
+        fontsize=9,
+    )
     buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=120)
+    figure.savefig(buffer, format="png", dpi=110)
     return buffer.getvalue()
 
 
@@ -298,6 +395,9 @@ def tradeoff_figure(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> b
             members = [row for row in rows if row[VARIANT_COLUMN] == variant]
             panels.append((f"variant {variant}", tradeoff_points(members)))
     operators = ", ".join(dict.fromkeys(str(row["operator"]) for row in rows))
+    scenarios = ", ".join(dict.fromkeys(str(row["scenario"]) for row in rows))
+    counts = sorted({p["episodes"] for _, points in panels for p in points})
+    n_text = f"n = {counts[0]}" if len(counts) == 1 else f"n = {counts[0]}-{counts[-1]}"
     figure = Figure(figsize=(12, 3.6 * len(panels) + 0.6), layout="constrained")
     grid = figure.subplots(len(panels), 2, squeeze=False)
     for (title, points), (left, right) in zip(panels, grid, strict=True):
@@ -366,7 +466,8 @@ def tradeoff_figure(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> b
             axis.set_title(title, fontsize=9)
             axis.grid(alpha=0.3)
     figure.suptitle(
-        f"Safety against operator authority (one point per filter; operators pooled: {operators})",
+        f"Safety against operator authority on {scenarios}: one point per filter, "
+        f"{n_text} episodes per point (operators pooled: {operators})",
         fontsize=9,
     )
     buffer = io.BytesIO()

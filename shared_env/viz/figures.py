@@ -3,11 +3,12 @@
 Following Ton, Kan & Mehta (2017):
 
 * :func:`trajectory_figure`: the trajectory plot of Figs. 7-9 (obstacles filled yellow, the
-  danger and hysteresis boundaries dotted green, the path in blue with a hollow start and a solid
-  end circle, black arrows of the operator's input u_h across the path, to the left for a
-  counter-clockwise command, of length proportional to |u_h|); with ``goal_points=True`` the goal
-  points of Fig. 10 (cyan boxes) joined by dotted black lines to where they were generated on
-  entering M_d (purple boxes).
+  danger boundary dashed and the hysteresis boundary dotted, in two greens; the path in blue with
+  a hollow start and a solid end circle; black arrows of the operator's input u_h across the
+  path, to the left for a counter-clockwise command, of length proportional to |u_h|, thinned so
+  that no two lie closer than ARROW_SPACING); with ``goal_points=True`` the goal points of Fig. 10
+  (cyan boxes) joined by dotted black lines to where they were generated on entering M_d (purple
+  boxes), nearly coinciding boxes merged into one.
 * :func:`theta_tilde_figure`: the heading error theta_tilde = theta - theta_d (Eq. 6) while the
   robot is inside a danger set M_d, as in Fig. 12.
 * :func:`signals_figure`: u_h, u_a, omega (Eq. 2, 12) and k_s (Eq. 13-16) over time, with the
@@ -27,6 +28,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
+from matplotlib.patheffects import withStroke
 
 from shared_env.analysis.io import atomic_write_bytes
 from shared_env.model.allocation import OB_RD, OB_RH, OB_RO, OB_X, OB_Y
@@ -35,15 +37,76 @@ from shared_env.viz.drawing import input_arrows
 #: Colours of the paper's figures.
 OBSTACLE_COLOUR = "#f0c81e"
 BOUNDARY_COLOUR = "#2a9642"
+HYSTERESIS_COLOUR = "#8cc79a"
 PATH_COLOUR = "#1f46c8"
 GOAL_COLOUR = "#00bed2"
 ENTRY_COLOUR = "#8c28aa"
 TARGET_COLOUR = "#c81e1e"
 ZONE_SHADES = {"hysteresis": "#f5d9a8", "danger": "#f4b4b4"}
 
-#: Input arrows: length (m) at |u_h| = U_h and spacing (steps) along the path.
+#: Input arrows: length (m) at |u_h| = U_h, spacing (steps) along the path, and the least
+#: distance (m) between two arrows' bases (a path that passes a place many times gets one arrow
+#: there, not one per pass).
 ARROW_LENGTH = 0.2
 ARROW_EVERY = 8
+ARROW_SPACING = 0.3
+
+#: Goal points (and entry points) closer than this fraction of the workspace's larger side share
+#: one marker, labelled with all their numbers.
+MARKER_MERGE_FRACTION = 0.04
+
+
+def thin_arrows(rows: np.ndarray, spacing: float) -> np.ndarray:
+    """The arrows of ``rows`` (x0, y0, dx, dy), in order, keeping one only when its base is at
+    least ``spacing`` metres from every base kept before it."""
+    kept: list[int] = []
+    for k in range(len(rows)):
+        if all(np.hypot(*(rows[k, :2] - rows[j, :2])) >= spacing for j in kept):
+            kept.append(k)
+    return rows[kept]
+
+
+def merge_points(points: Sequence[tuple[float, float]], tolerance: float) -> list[list[int]]:
+    """Indices of ``points`` grouped so that each group's points lie within ``tolerance`` of its
+    first point (greedy, in order); groups in order of their first point."""
+    groups: list[list[int]] = []
+    for k, (px, py) in enumerate(points):
+        for group in groups:
+            gx, gy = points[group[0]]
+            if np.hypot(px - gx, py - gy) <= tolerance:
+                group.append(k)
+                break
+        else:
+            groups.append([k])
+    return groups
+
+
+def compact_numbers(numbers: Sequence[int]) -> str:
+    """A short label of sorted event numbers: "4", "1,3,5", or "1..13 (7)" for more than 3."""
+    if len(numbers) <= 3:
+        return ",".join(str(n) for n in numbers)
+    return f"{numbers[0]}..{numbers[-1]} ({len(numbers)})"
+
+
+def label_position(
+    centre: tuple[float, float], r_o: float, r_h: float, path: np.ndarray
+) -> tuple[float, float]:
+    """Where to write an obstacle's number: its centre, unless the path comes within ``0.6 r_o``
+    of it; then the one of eight points just outside the hysteresis boundary farthest from the
+    path. ``path`` is (N, 2)."""
+    cx, cy = centre
+    if len(path) == 0:
+        return cx, cy
+
+    def clearance(px: float, py: float) -> float:
+        return float(np.min(np.hypot(path[:, 0] - px, path[:, 1] - py)))
+
+    if clearance(cx, cy) >= 0.6 * r_o:
+        return cx, cy
+    angles = np.linspace(0.25 * np.pi, 2.25 * np.pi, 8, endpoint=False)
+    ring = r_h + 0.12
+    candidates = [(cx + ring * np.cos(a), cy + ring * np.sin(a)) for a in angles]
+    return max(candidates, key=lambda c: clearance(*c))
 
 
 def poses_before_steps(trajectory: Any) -> np.ndarray:
@@ -82,6 +145,7 @@ def trajectory_figure(
     arrow_length: float = ARROW_LENGTH,
     arrow_every: int = ARROW_EVERY,
     title: str | None = None,
+    arrow_spacing: float = ARROW_SPACING,
 ) -> Figure:
     """The trajectory plot of Figs. 7-9 (and, with ``goal_points``, the goal points of Fig. 10).
 
@@ -94,6 +158,11 @@ def trajectory_figure(
         arrow_length: arrow length (m) at |u_h| = u_h_max.
         arrow_every: steps between arrows.
         title: axes title.
+        arrow_spacing: least distance (m) between two arrows' bases (:func:`thin_arrows`).
+
+    The danger boundary (M_d) is dashed dark green, the hysteresis boundary (M_h) dotted light
+    green; each obstacle's number sits where the path does not pass (:func:`label_position`);
+    goal points that nearly coincide share one marker (:func:`merge_points`).
     """
     fig = Figure(figsize=(6.4, 6.0), layout="constrained")
     ax = fig.add_subplot()
@@ -101,30 +170,38 @@ def trajectory_figure(
     ax.add_patch(
         Rectangle((x_min, y_min), x_max - x_min, y_max - y_min, fill=False, edgecolor="0.4", lw=1.2)
     )
+    sx, sy, _ = trajectory.start
+    xs = np.concatenate([[sx], trajectory.column("x")]) if len(trajectory) else np.array([sx])
+    ys = np.concatenate([[sy], trajectory.column("y")]) if len(trajectory) else np.array([sy])
+    path = np.column_stack([xs, ys])
     for j, row in enumerate(trajectory.obstacles):
         centre = (row[OB_X], row[OB_Y])
         ax.add_patch(Circle(centre, row[OB_RO], facecolor=OBSTACLE_COLOUR, edgecolor="none"))
-        for radius in (row[OB_RD], row[OB_RH]):
-            ax.add_patch(
-                Circle(centre, radius, fill=False, edgecolor=BOUNDARY_COLOUR, ls=":", lw=1.3)
-            )
-        ax.annotate(
+        ax.add_patch(
+            Circle(centre, row[OB_RD], fill=False, edgecolor=BOUNDARY_COLOUR, ls="--", lw=1.3)
+        )
+        ax.add_patch(
+            Circle(centre, row[OB_RH], fill=False, edgecolor=HYSTERESIS_COLOUR, ls=":", lw=1.3)
+        )
+        ax.text(
+            *label_position(centre, row[OB_RO], row[OB_RH], path),
             str(j + 1),
-            (row[OB_X] + 0.7 * row[OB_RO], row[OB_Y] + 0.7 * row[OB_RO]),
-            color="0.3",
+            color="0.2",
             fontsize=9,
+            fontweight="bold",
+            ha="center",
+            va="center",
+            zorder=5,
+            path_effects=[withStroke(linewidth=2.5, foreground="white")],
         )
     tx, ty = trajectory.target
     if target_radius is not None:
         ax.add_patch(Circle((tx, ty), target_radius, fill=False, edgecolor=TARGET_COLOUR, lw=1.2))
     ax.plot([tx], [ty], "x", color=TARGET_COLOUR, ms=7, label="operator's target")
 
-    sx, sy, _ = trajectory.start
-    xs = np.concatenate([[sx], trajectory.column("x")]) if len(trajectory) else np.array([sx])
-    ys = np.concatenate([[sy], trajectory.column("y")]) if len(trajectory) else np.array([sy])
-    ax.plot(xs, ys, "-", color=PATH_COLOUR, lw=1.6, label="trajectory")
-    ax.plot([sx], [sy], "o", mfc="white", mec=PATH_COLOUR, mew=1.6, ms=8, label="start")
-    ax.plot([xs[-1]], [ys[-1]], "o", color=PATH_COLOUR, ms=8, label="end")
+    ax.plot(xs, ys, "-", color=PATH_COLOUR, lw=1.6, label="trajectory", zorder=4)
+    ax.plot([sx], [sy], "o", mfc="white", mec=PATH_COLOUR, mew=1.6, ms=8, label="start", zorder=6)
+    ax.plot([xs[-1]], [ys[-1]], "o", color=PATH_COLOUR, ms=8, label="end", zorder=6)
 
     if arrows and len(trajectory):
         u_h = trajectory.column("u_h").astype(np.float64)
@@ -134,6 +211,7 @@ def trajectory_figure(
             rows = input_arrows(
                 poses[:, 0], poses[:, 1], poses[:, 2], u_h, scale, arrow_length, arrow_every
             )
+            rows = thin_arrows(rows, arrow_spacing)
             if len(rows):
                 ax.quiver(
                     rows[:, 0],
@@ -147,7 +225,7 @@ def trajectory_figure(
                     headwidth=4,
                     headlength=4,
                     headaxislength=3.5,
-                    color="black",
+                    color="0.15",
                     zorder=3,
                 )
                 ax.plot(
@@ -160,24 +238,33 @@ def trajectory_figure(
                     label="u_h (left of motion = ccw)",
                 )
     if goal_points:
-        for n, event in enumerate(trajectory.goal_events, start=1):
+        events = trajectory.goal_events
+        tolerance = MARKER_MERGE_FRACTION * max(x_max - x_min, y_max - y_min)
+        for event in events:
             ex, ey, gx, gy = event["entry_x"], event["entry_y"], event["goal_x"], event["goal_y"]
-            ax.plot([ex, gx], [ey, gy], ":", color="black", lw=1.0)
-            for px, py, colour in ((ex, ey, ENTRY_COLOUR), (gx, gy, GOAL_COLOUR)):
+            ax.plot([ex, gx], [ey, gy], ":", color="black", lw=0.8, zorder=3)
+        for keys, colour in (
+            (("entry_x", "entry_y"), ENTRY_COLOUR),
+            (("goal_x", "goal_y"), GOAL_COLOUR),
+        ):
+            points = [(e[keys[0]], e[keys[1]]) for e in events]
+            for group in merge_points(points, tolerance):
+                px, py = points[group[0]]
                 ax.text(
                     px,
                     py,
-                    str(n),
+                    compact_numbers([k + 1 for k in group]),
                     ha="center",
                     va="center",
-                    fontsize=8,
+                    fontsize=7,
                     color="white" if colour == ENTRY_COLOUR else "black",
                     bbox={"boxstyle": "square,pad=0.25", "fc": colour, "ec": "black", "lw": 0.6},
-                    zorder=4,
+                    zorder=5,
                 )
         ax.plot([], [], "s", color=GOAL_COLOUR, mec="black", label="goal point")
         ax.plot([], [], "s", color=ENTRY_COLOUR, mec="black", label="entry into M_d")
-    ax.plot([], [], ":", color=BOUNDARY_COLOUR, label="M_d, M_h boundaries")
+    ax.plot([], [], "--", color=BOUNDARY_COLOUR, label="M_d boundary (r_d)")
+    ax.plot([], [], ":", color=HYSTERESIS_COLOUR, lw=1.6, label="M_h boundary (r_h)")
     pad = 0.03 * max(x_max - x_min, y_max - y_min)
     ax.set_xlim(x_min - pad, x_max + pad)
     ax.set_ylim(y_min - pad, y_max + pad)
@@ -195,7 +282,8 @@ def theta_tilde_figure(trajectory: Any, title: str | None = None) -> Figure:
     """theta_tilde(t) for the time the robot spends inside a danger set M_d (Fig. 12).
 
     theta_tilde = wrap(theta - theta_d) (Eq. 6) is plotted at the time the filter decided each
-    step; every stay in M_d is its own curve, labelled with the obstacle whose field was on.
+    step; every stay in M_d is its own curve, coloured by the obstacle whose field was on, with
+    one legend entry per obstacle.
     """
     fig = Figure(figsize=(6.4, 3.4), layout="constrained")
     ax = fig.add_subplot()
@@ -207,9 +295,27 @@ def theta_tilde_figure(trajectory: Any, title: str | None = None) -> Figure:
         runs = visits(zone == "danger")
     else:
         runs = []
-    for n, (a, b) in enumerate(runs, start=1):
-        label = f"stay {n} in M_d (obstacle {int(active[a]) + 1})"
-        ax.plot(t[a:b], tt[a:b], "-", lw=1.4, label=label)
+    colours = {}
+    stays: dict[int, int] = {}
+    for a, _ in runs:
+        obstacle = int(active[a])
+        stays[obstacle] = stays.get(obstacle, 0) + 1
+    for a, b in runs:
+        obstacle = int(active[a])
+        first = obstacle not in colours
+        if first:
+            colours[obstacle] = f"C{len(colours) % 10}"
+        count = stays[obstacle]
+        label = f"obstacle {obstacle + 1} ({count} stay{'s' if count > 1 else ''})"
+        ax.plot(
+            t[a:b],
+            tt[a:b],
+            "-",
+            lw=1.2,
+            color=colours[obstacle],
+            label=label if first else None,
+            gid=f"stay in M_d of obstacle {obstacle + 1}",
+        )
     if not runs:
         ax.text(
             0.5,
@@ -226,7 +332,9 @@ def theta_tilde_figure(trajectory: Any, title: str | None = None) -> Figure:
     ax.set_xlabel("t (s)")
     ax.set_ylabel(r"$\tilde\theta$ (rad)")
     ax.grid(True, color="0.92", lw=0.6)
-    ax.set_title(title or r"heading error $\tilde\theta$ inside $M_d$ (Fig. 12)", fontsize=10)
+    ax.set_title(
+        title or r"heading error $\tilde\theta$ while inside a danger set $M_d$", fontsize=10
+    )
     return fig
 
 
@@ -280,8 +388,8 @@ def mark_outliers(ax: Any, t: np.ndarray, values: np.ndarray, factor: float = 5.
 
     When max |v| exceeds ``factor`` times the 95th percentile of |v| (plus 1), the axis is limited
     to +-1.3 times that percentile (plus 1), each sample beyond is drawn as a red triangle at the
-    edge (pointing the way it left), and the most extreme one is written out with its time:
-    nothing is dropped silently.
+    edge (pointing the way it left), and the count and the most extreme one, with its time, are
+    written above the panel: nothing is dropped silently.
     """
     magnitude = np.abs(values)
     if magnitude.size == 0:
@@ -297,12 +405,13 @@ def mark_outliers(ax: Any, t: np.ndarray, values: np.ndarray, factor: float = 5.
         edge = np.full(int(side.sum()), sign * 0.93 * limit)
         ax.plot(t[side], edge, marker, color=TARGET_COLOUR, ms=5, ls="none")
     k = int(np.argmax(magnitude))
-    ax.annotate(
-        f"peak {values[k]:.4g} at t = {t[k]:.2f} s (off scale)",
-        (0.01, 0.04),
-        xycoords="axes fraction",
-        fontsize=7,
+    ax.set_title(
+        f"{int(beyond.sum())} samples off scale (red triangles); peak {values[k]:.3g} "
+        f"at t = {t[k]:.2f} s",
+        loc="right",
+        fontsize=8,
         color=TARGET_COLOUR,
+        pad=3,
     )
 
 

@@ -3,9 +3,16 @@
 * :class:`VideoWriter`: frames (H, W, 3) uint8 to an ``.mp4`` (H.264 through imageio-ffmpeg) or
   ``.gif`` file. Frames go to a temporary file in the destination folder, renamed into place on
   :meth:`VideoWriter.close`, so a video is never seen half-written.
-* :class:`RecordEpisodeVideo`: a gymnasium wrapper (the role of gymnasium's RecordVideo, without
-  moviepy) that renders every step of the chosen episodes of an ``rgb_array`` env into one video
-  per episode, played at ``render_fps = 1/dt`` divided by the frame stride.
+* :class:`RecordEpisodeVideo`: a gymnasium wrapper (the role of gymnasium's RecordVideo) that
+  renders every step of the chosen episodes of an ``rgb_array`` env into one video per episode,
+  played at ``render_fps = 1/dt`` divided by the frame stride.
+
+The env also works with gymnasium's own ``gymnasium.wrappers.RecordVideo`` (it needs moviepy).
+RecordEpisodeVideo is kept beside it because RecordVideo cannot do what the command line needs:
+it holds every frame of an episode in memory until the episode ends (1200 frames of 600 x 600
+pixels are 1.3 GB), writes MP4 only (no GIF), has no frame stride, and writes the file in place
+(an interrupted run leaves a truncated video); this writer streams frames to a temporary file
+and renames it when complete.
 """
 
 from __future__ import annotations
