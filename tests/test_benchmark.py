@@ -32,8 +32,12 @@ from shared_env.analysis.benchmark import (
 from shared_env.analysis.metrics import METRICS, Metric, episode_metrics
 from shared_env.analysis.report import (
     Z_95,
+    markdown_table,
     mean_interval,
+    obstacle_radii,
+    repeated_cells,
     summarize,
+    summary_figure,
     t_critical,
     tradeoff_figure,
     tradeoff_points,
@@ -595,3 +599,67 @@ def test_a_metric_registered_only_in_this_process_is_refused_by_pool_workers(tmp
     monkeypatch.setitem(METRICS, extra.name, extra)
     with pytest.raises(ValueError, match="another metric set"):
         run_sweep(ONE_CELL, tmp_path, operator_factory, workers=2, progress=False, report=False)
+
+
+def _grid_rows(filters, operators, variants, seeds=3):
+    """Episode rows where filter "none" ignores the variant (same episodes in every variant)."""
+    rows = []
+    for f in filters:
+        for o in operators:
+            for k, v in enumerate(variants):
+                for seed in range(seeds):
+                    shift = 0.0 if f == "none" else 0.01 * k
+                    rows.append(
+                        {
+                            "filter": f,
+                            "operator": o,
+                            "scenario": "paper-room",
+                            "variant": v,
+                            "collision": seed == 0 and f == "none",
+                            "success": seed > 0,
+                            "R_m": 0.3 + 0.05 * seed + shift,
+                            "min_clearance": -0.07 + 0.05 * seed + shift,
+                            "intervention_rate": 0.1 * seed,
+                            "mean_abs_intervention": 0.2 * seed,
+                            "filter_time_us": 10.0 + seed + k,  # a clock: differs anyway
+                        }
+                    )
+    return rows
+
+
+def _png_size(png: bytes) -> tuple[int, int]:
+    return int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")
+
+
+def test_a_filter_that_ignores_an_axis_is_shown_once():
+    rows = _grid_rows(["harmonic", "none"], ["worst-case"], ["paper", "beta=0.2", "dt=0.1"])
+    summary = summarize(rows, ["variant"])
+    repeats = repeated_cells(summary, ["variant"])
+    labels = {i: (summary[i]["filter"], summary[i]["variant"]) for i in repeats}
+    assert labels == {4: ("none", "beta=0.2"), 5: ("none", "dt=0.1")}
+    assert all(value == ("variant", "paper") for value in repeats.values())
+
+
+def test_summary_figure_stays_readable_for_many_groups():
+    filters = [f"filter-{k}" for k in range(9)] + ["none"]
+    variants = ["paper", "dt=0.1", "omega_max=1", "beta=0.2"]
+    rows = _grid_rows(filters, ["goal-seeking", "worst-case", "delayed"], variants, seeds=2)
+    summary = summarize(rows, ["variant"])
+    assert len(summary) == 120
+    png = summary_figure(summary, ["variant"])
+    width, height = _png_size(png)
+    assert png.startswith(b"\x89PNG")
+    assert width < 2400 and height < 2400  # a grid, not one 120-row list
+    assert obstacle_radii("paper-room") == [0.37]  # the R_m colour bar's reference line
+    assert obstacle_radii("random") == []
+
+
+def test_summary_markdown_has_the_headline_columns_only():
+    rows = _grid_rows(["harmonic", "none"], ["worst-case"], ["paper"])
+    text = markdown_table(summarize(rows, ["variant"]), ["variant"])
+    head = text.splitlines()[0]
+    for column in ("collision", "success", "R_m", "min_clearance", "intervention_rate"):
+        assert f" {column} " in head
+    for column in ("hunting", "mean_k_s", "filter_time_us", "fallback_steps"):
+        assert column not in head
+    assert "summary.csv" in text
