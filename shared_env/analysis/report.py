@@ -199,7 +199,9 @@ def _axis_label(axis: str) -> str:
     return axis.removeprefix("robot.")
 
 
-def summary_figure(summary: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> bytes:
+def summary_figure(
+    summary: Sequence[Mapping[str, Any]], axes: Sequence[str], dpi: int = 110
+) -> bytes:
     """PNG: heatmaps of the collision rate (Wilson 95% CI) and of R_m (worst episode, mean).
 
     One row of panels per operator (and scenario); in each panel one row per filter and one
@@ -309,12 +311,13 @@ def summary_figure(summary: Sequence[Mapping[str, Any]], axes: Sequence[str]) ->
             axis.set_ylabel(f"operator: {operator}", fontsize=8, fontweight="bold")
             for edge in axis.spines.values():
                 edge.set_visible(False)
-    figure.colorbar(images[0], ax=grid[:, 0], shrink=0.6, label="collision rate")
+    shrink = 0.6 if len(facets) > 1 else 0.95
+    figure.colorbar(images[0], ax=grid[:, 0], shrink=shrink, label="collision rate")
     r_o_text = ", ".join(f"{r:g}" for r in radii)
     bar = figure.colorbar(
         images[1],
         ax=grid[:, 1],
-        shrink=0.6,
+        shrink=shrink,
         label=f"worst R_m (m); black line: r_o = {r_o_text} m" if radii else "worst R_m (m)",
     )
     for radius in radii:
@@ -325,7 +328,7 @@ def summary_figure(summary: Sequence[Mapping[str, Any]], axes: Sequence[str]) ->
         fontsize=9,
     )
     buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=110)
+    figure.savefig(buffer, format="png", dpi=dpi)
     return buffer.getvalue()
 
 
