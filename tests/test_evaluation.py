@@ -27,7 +27,7 @@ def test_rates_carry_wilson_intervals_and_sum_to_one():
     result = summarise_outcomes(outcomes_of(names, [100] * 200))
     assert result["success"] == pytest.approx(0.915)
     assert sum(result[k] for k in OUTCOMES) == pytest.approx(1.0)
-    # The interval of 183/200 (91.5%) excludes 87.3%: what 200 seeds can and cannot tell apart.
+    # 183/200 = 91.5% [86.8, 94.6]: the interval holds the 87.3% measured on 1000 other seeds.
     assert result["success_low"] == pytest.approx(0.8681, abs=1e-4)
     assert result["success_high"] == pytest.approx(0.9463, abs=1e-4)
     assert result["timeout"] == 0.0 and result["timeout_low"] == 0.0
