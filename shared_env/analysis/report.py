@@ -229,12 +229,21 @@ def summary_figure(
         return "\n".join(f"{_axis_label(a)}={v}" for a, v in zip(axes, condition, strict=True))
 
     n_cols = max(len(conditions), 1)
-    cell_w = 0.95 if n_cols <= 6 else 0.72
     label_w = 0.09 * max(len(f) for f in filters) + 0.6
-    panel_w = cell_w * n_cols + label_w
-    panel_h = 0.34 * len(filters) + 0.5 + 0.16 * max(len(axes), 1)
-    figure = Figure(figsize=(2 * panel_w + 1.4, panel_h * len(facets) + 1.1), layout="constrained")
-    grid = figure.subplots(len(facets), 2, squeeze=False)
+    panel_w = 1.0 * n_cols + label_w
+    panel_h = 0.34 * len(filters) + 0.6 + 0.16 * max(len(axes), 1)
+    # Up to 6 columns the two metrics sit side by side; wider sweeps stack them (one above the
+    # other for each operator) so that the figure stays about a page wide.
+    stacked = n_cols > 6
+    if stacked:
+        size = (panel_w + 1.4, 2 * panel_h * len(facets) + 1.1)
+        figure_rows = 2 * len(facets)
+    else:
+        size = (2 * panel_w + 1.4, panel_h * len(facets) + 1.1)
+        figure_rows = len(facets)
+    figure = Figure(figsize=size, layout="constrained")
+    cells = figure.subplots(figure_rows, 1 if stacked else 2, squeeze=False)
+    grid = cells.reshape(len(facets), 2)
     worst = np.array([r["R_m_worst"] for r in summary], dtype=float)
     finite = worst[np.isfinite(worst)]
     centre = radii[0] if len(radii) == 1 else float(np.median(finite)) if finite.size else 1.0
@@ -245,6 +254,10 @@ def summary_figure(
         (r["filter"], r["operator"], r["scenario"], tuple(r[a] for a in axes)): i
         for i, r in enumerate(summary)
     }
+    r_o_text = ", ".join(f"{r:g}" for r in radii)
+    r_m_label = "R_m (m): worst episode (mean)"
+    if radii:
+        r_m_label += f"; centred on r_o = {r_o_text} m (black line)"
     images = []
     for (operator, scenario), (left, right) in zip(facets, grid, strict=True):
         rate = np.full((len(filters), n_cols), np.nan)
@@ -301,7 +314,7 @@ def summary_figure(
                 )
         for axis, what in (
             (left, "collision rate [95% Wilson CI]"),
-            (right, "R_m (m): worst episode (mean)"),
+            (right, r_m_label),
         ):
             axis.set_yticks(range(len(filters)), filters, fontsize=7.5)
             axis.set_xticks(range(n_cols), [column_label(c) for c in conditions], fontsize=6.5)
@@ -311,15 +324,9 @@ def summary_figure(
             axis.set_ylabel(f"operator: {operator}", fontsize=8, fontweight="bold")
             for edge in axis.spines.values():
                 edge.set_visible(False)
-    shrink = 0.6 if len(facets) > 1 else 0.95
-    figure.colorbar(images[0], ax=grid[:, 0], shrink=shrink, label="collision rate")
-    r_o_text = ", ".join(f"{r:g}" for r in radii)
-    bar = figure.colorbar(
-        images[1],
-        ax=grid[:, 1],
-        shrink=shrink,
-        label=f"worst R_m (m); black line: r_o = {r_o_text} m" if radii else "worst R_m (m)",
-    )
+    shrink = 0.6 if len(facets) > 1 and not stacked else 0.95
+    figure.colorbar(images[0], ax=list(grid[:, 0]), shrink=shrink, label="collision rate")
+    bar = figure.colorbar(images[1], ax=list(grid[:, 1]), shrink=shrink, label="worst R_m (m)")
     for radius in radii:
         bar.ax.axhline(radius, color="k", lw=2.0)
     figure.suptitle(
