@@ -650,6 +650,11 @@ def test_summary_figure_stays_readable_for_many_groups():
     width, height = _png_size(png)
     assert png.startswith(b"\x89PNG")
     assert width < 2400 and height < 2400  # a grid, not one 120-row list
+    wide = summarize(
+        _grid_rows(filters[:3], ["worst-case"], [f"v{k}" for k in range(12)]), ["variant"]
+    )
+    width, height = _png_size(summary_figure(wide, ["variant"]))
+    assert width < 2400 and height < 2400  # 12 columns: the two heatmaps stacked
     assert obstacle_radii("paper-room") == [0.37]  # the R_m colour bar's reference line
     assert obstacle_radii("random") == []
 
