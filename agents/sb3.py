@@ -102,11 +102,20 @@ class SB3VecEnv(VecEnv):
 
     # --- the VecEnv contract ----------------------------------------------------------------
     def reset(self) -> np.ndarray:
+        """Reset every env, with the seeds of ``seed()`` and the options of ``set_options()``
+        (both for this reset only, as SB3 does). The vector env takes one options dict for all
+        its envs, so per-env options that differ raise ValueError."""
         seeds: Sequence[int | None] = self._seeds
         if all(s is None for s in seeds) and self._base_seed is not None:
             seeds = [self._base_seed + i for i in range(self.num_envs)]
             self._base_seed = None
-        self._obs, info = self.env.reset(seed=list(seeds))
+        options = [dict(o) for o in self._options]
+        if any(o != options[0] for o in options):
+            raise ValueError(
+                f"set_options({self._options!r}) is invalid: the envs share one kernel state, so "
+                "give every env the same options (set_options(options) with one dict)"
+            )
+        self._obs, info = self.env.reset(seed=list(seeds), options=options[0] or None)
         self._info = {"t": np.asarray(info["t"]).copy()}
         self._reset_seeds()
         self._reset_options()
@@ -200,10 +209,29 @@ class SB3VecEnv(VecEnv):
     def env_is_wrapped(
         self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
     ) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
+        """True for SB3's ``Monitor``: the adapter reports ``info["episode"]`` (return, length,
+        time) as ``Monitor`` does, so ``evaluate_policy`` and ``EvalCallback`` count episodes
+        from it and do not warn about a missing Monitor. False for any other wrapper."""
+        from stable_baselines3.common.monitor import Monitor
+
+        wrapped = isinstance(wrapper_class, type) and issubclass(Monitor, wrapper_class)
+        return [wrapped for _ in self._get_indices(indices)]
 
     def get_images(self) -> Sequence[np.ndarray | None]:
-        return [None for _ in range(self.num_envs)]
+        raise NotImplementedError(RENDER_UNSUPPORTED)
+
+    def render(self, mode: str | None = None) -> np.ndarray | None:
+        """Not supported (NotImplementedError): the batch has no frames. Render a single env."""
+        raise NotImplementedError(RENDER_UNSUPPORTED)
+
+
+#: Why :class:`SB3VecEnv` does not render, and what to use instead.
+RENDER_UNSUPPORTED = (
+    "SB3VecEnv does not render (render_mode is None): the batched kernel keeps no frames. "
+    "Record videos on a single env: gymnasium.wrappers.RecordVideo(gymnasium.make("
+    "'shared_env/SharedControl-v0', render_mode='rgb_array'), ...), or SB3's VecVideoRecorder "
+    "over DummyVecEnv([lambda: gymnasium.make(..., render_mode='rgb_array')])"
+)
 
 
 #: Serialized (pickled) entries of an SB3 ``data`` record that acting never needs, with what

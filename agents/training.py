@@ -193,10 +193,15 @@ def train(
     threads = choose_threads(threads)
     env = make_training_env(spec)
     ppo_kwargs = dict(spec.ppo)
+    policy_kwargs = {
+        "net_arch": list(spec.net_arch),
+        "log_std_init": spec.log_std_init,
+        **ppo_kwargs.pop("policy_kwargs", {}),
+    }
     model = PPO(
         "MlpPolicy",
         env,
-        policy_kwargs={"net_arch": list(spec.net_arch), "log_std_init": spec.log_std_init},
+        policy_kwargs=policy_kwargs,
         seed=spec.seed,
         device="cpu",
         verbose=verbose,

@@ -1,107 +1,16 @@
-"""Evaluate operators (PPO surrogates and scripted ones) over seeded episodes, filter OFF and ON.
+"""`shared-env evaluate` as a script (the command lives in shared_env/cli/evaluate.py).
 
-For each operator: success / collision / out-of-bounds / timeout rates with the filter OFF and
-ON (default gains, k_a2 = 1.2 > U_h/2); adversaries also against k_a2 = 0.8 < U_h/2. The
-lean-on-the-filter gap is success ON minus success OFF. Episodes run on the batched env; every
-operator meets the same seeded episodes.
-
-Writes <out>/evaluation.csv, <out>/evaluation.md and <out>/evaluation.json (the settings).
-
-    python scripts/evaluate_operator.py --out agents/models
-    python scripts/evaluate_operator.py --operators ppo-cooperative goal-seeking --episodes 500
+python scripts/evaluate_operator.py --help
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
-import shared_env
-from agents import OPERATORS, PPO_MODELS, make_operator
-from agents.evaluation import OUTCOMES, evaluation_rows, markdown_table
-from shared_env.analysis.io import atomic_write_text, write_csv, write_json
-from shared_env.analysis.paths import argument_type, output_folder
-from shared_env.config import EnvConfig, overrides_from_text
+from shared_env.cli import run_command
+from shared_env.cli.evaluate import main, parse_args
 
-ADVERSARIES = {"ppo-adversary", "ppo-adversary-natural", "worst-case", "persistent-turn"}
-DEFAULT_OPERATORS = [*PPO_MODELS, "goal-seeking", "worst-case", "persistent-turn"]
-
-
-def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument(
-        "--operators",
-        nargs="+",
-        default=DEFAULT_OPERATORS,
-        help=f"operator names (default: {' '.join(DEFAULT_OPERATORS)}); one of {sorted(OPERATORS)}",
-    )
-    parser.add_argument("--episodes", type=int, default=200, help="episodes per condition")
-    parser.add_argument("--seed", type=int, default=100_000, help="first episode seed")
-    parser.add_argument("--scenario", default="paper-room", help="evaluation scenario")
-    parser.add_argument(
-        "--out",
-        default="runs/evaluation",
-        type=argument_type(output_folder, "--out"),
-        help="output folder",
-    )
-    parser.add_argument(
-        "--config",
-        default=None,
-        help="JSON overrides or a .json/.toml/.yaml file, applied in every condition",
-    )
-    parser.add_argument("--threads", type=int, default=1, help="torch threads for PPO policies")
-    return parser.parse_args(argv)
-
-
-def main(argv: list[str] | None = None) -> int:
-    args = parse_args(argv)
-    if args.episodes < 1:
-        raise SystemExit(f"--episodes={args.episodes} is invalid: must be >= 1")
-    if any(name.startswith("ppo-") for name in args.operators):
-        import torch
-
-        torch.set_num_threads(args.threads)
-    overrides = overrides_from_text(args.config)
-    try:
-        config = EnvConfig.from_mapping({**overrides, "guarantees": "ignore"})
-        operators = {
-            name: (make_operator(name, config=config), name in ADVERSARIES)
-            for name in args.operators
-        }
-    except ValueError as error:
-        raise SystemExit(str(error)) from error
-    rows = evaluation_rows(operators, args.episodes, args.seed, args.scenario, config=overrides)
-    columns = ["operator", "condition", *OUTCOMES, "lean_on_filter_gap", "mean_steps"]
-    table = markdown_table(rows, columns)
-    print(table)
-    out = Path(args.out)
-    write_csv(out / "evaluation.csv", rows)
-    atomic_write_text(
-        out / "evaluation.md",
-        f"# Operator evaluation on {args.scenario}\n\n{args.episodes} seeded episodes per row "
-        f"(seeds {args.seed}..{args.seed + args.episodes - 1}); lean_on_filter_gap = success "
-        "with the filter ON (k_a2 = 1.2) minus success with it OFF.\n\n" + table,
-    )
-    write_json(
-        out / "evaluation.json",
-        {
-            "operators": args.operators,
-            "episodes": args.episodes,
-            "seed": args.seed,
-            "scenario": args.scenario,
-            "config": overrides,
-            "command": " ".join(
-                ["python", "scripts/evaluate_operator.py", *(argv or sys.argv[1:])]
-            ),
-            "shared_env_version": shared_env.__version__,
-        },
-    )
-    print(f"wrote {out / 'evaluation.csv'}, {out / 'evaluation.md'} and {out / 'evaluation.json'}")
-    return 0
-
+__all__ = ["main", "parse_args"]
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_command("evaluate", sys.argv[1:]))

@@ -24,7 +24,9 @@ if ENV_ID not in registry:
         id=ENV_ID,
         entry_point="shared_env.env:SharedControlEnv",
         vector_entry_point="shared_env.vector:SharedControlVectorEnv",
-        max_episode_steps=EnvConfig().max_steps,
+        # No TimeLimit: the kernel truncates after config.max_steps (the one episode length;
+        # max_episode_steps= sets it, see shared_env.assembly.resolve_episode_length).
+        max_episode_steps=None,
     )
 
 __all__ = [

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from shared_env.config import EnvConfig
+from shared_env.config import ConfigError, EnvConfig
 from shared_env.filters import SafetyFilter, make_filter
 from shared_env.filters.compiled import CompiledFilter
 from shared_env.model.theory import check_guarantees, enforce_guarantees
@@ -37,6 +37,40 @@ def resolve_config(config: EnvConfig | Mapping[str, Any] | None) -> EnvConfig:
     if isinstance(config, Mapping):
         return EnvConfig.from_mapping(config)
     raise ValueError(f"config={config!r} is invalid: give a mapping of overrides or an EnvConfig")
+
+
+def _explicit_max_steps(config: EnvConfig | Mapping[str, Any] | None) -> int | None:
+    """The max_steps a caller gave (in an EnvConfig or a mapping of overrides), else None."""
+    if isinstance(config, EnvConfig):
+        return config.max_steps if config.max_steps != EnvConfig().max_steps else None
+    if isinstance(config, Mapping) and "max_steps" in config:
+        return config["max_steps"]
+    return None
+
+
+def resolve_episode_length(
+    resolved: EnvConfig,
+    config: EnvConfig | Mapping[str, Any] | None,
+    max_episode_steps: int | None,
+) -> EnvConfig:
+    """One episode length: ``config.max_steps``, which ``max_episode_steps`` may set.
+
+    The kernel truncates episodes after ``config.max_steps`` steps (``truncated=True``), and
+    the env is registered without a TimeLimit, so this is the only limit. ``max_episode_steps``
+    (the keyword gymnasium's ``make_vec`` and ``make`` users know) sets it; given together with
+    a different ``max_steps`` in ``config`` it raises ConfigError instead of picking one.
+    """
+    if max_episode_steps is None:
+        return resolved
+    if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)):
+        raise ConfigError(f"max_episode_steps={max_episode_steps!r} is invalid: must be an integer")
+    explicit = _explicit_max_steps(config)
+    if explicit is not None and explicit != max_episode_steps:
+        raise ConfigError(
+            f"max_episode_steps={max_episode_steps!r} is invalid: config max_steps={explicit!r} "
+            "says otherwise (give one of the two)"
+        )
+    return resolved.replace({"max_steps": int(max_episode_steps)})
 
 
 def resolve_reward(
@@ -95,12 +129,11 @@ def assemble(
     """Resolve an environment's keywords (see :class:`~shared_env.env.SharedControlEnv`).
 
     A compiled filter object passed in is copied and the copy configured with this env's
-    configuration: the caller's object is never changed. ``max_episode_steps`` overrides
-    ``config.max_steps``. ``context`` names the env in guarantee warnings.
+    configuration: the caller's object is never changed. ``max_episode_steps`` sets
+    ``config.max_steps`` (:func:`resolve_episode_length`). ``context`` names the env in
+    guarantee warnings.
     """
-    resolved = resolve_config(config)
-    if max_episode_steps is not None:
-        resolved = resolved.replace({"max_steps": int(max_episode_steps)})
+    resolved = resolve_episode_length(resolve_config(config), config, max_episode_steps)
     resolved, reward_fn = resolve_reward(resolved, reward)
     chosen = make_scenario(scenario)
     built = make_filter(safety_filter, resolved)

@@ -272,6 +272,9 @@ class EnvConfig:
         max_steps: steps before truncation.
         target_radius: distance (m) to the operator's target that counts as reached.
         obstacles_observed: number K of nearest obstacles in the observation.
+        cost_margin: the safety cost ``info["cost"]`` (Safety-Gymnasium's convention) is 1.0
+            on a step whose least clearance along the arc is below this (m), else 0.0; the
+            default 0 counts collision steps only.
         guarantees: what to do when the gains void the paper's guarantees: "warn", "raise"
             or "ignore" (see :func:`shared_env.model.theory.check_guarantees`).
         robot, controller, reward: the groups above.
@@ -282,6 +285,7 @@ class EnvConfig:
     max_steps: int = 1200
     target_radius: float = 0.25
     obstacles_observed: int = 3
+    cost_margin: float = 0.0
     guarantees: GuaranteePolicy = "warn"
     robot: RobotConfig = field(default_factory=RobotConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
@@ -293,6 +297,7 @@ class EnvConfig:
         _integer("max_steps", self.max_steps, 1, MAX_STEPS)
         _in_range("target_radius", self.target_radius, MIN_POSITIVE, MAX_DISTANCE)
         _integer("obstacles_observed", self.obstacles_observed, 0, MAX_OBSTACLES_OBSERVED)
+        _in_range("cost_margin", self.cost_margin, 0.0, MAX_DISTANCE)
         _require(
             isinstance(self.guarantees, str) and self.guarantees in ("warn", "raise", "ignore"),
             "guarantees",

@@ -112,11 +112,19 @@ class SharedControlEnv(gym.Env):
                    config={"k_a1": 0.7, "robot": {"omega_max": 1.5}}, render_mode=None)
     ```
 
-    * ``scenario``: a name from :func:`shared_env.list_scenarios` or a :class:`Scenario`.
+    * ``scenario``: a name from :func:`shared_env.list_scenarios`, a scenario file
+      (``"path/to/room.toml"``, ``.yaml``, ``.json``: :meth:`Scenario.from_file`), a
+      :class:`Scenario` or its ``to_dict()`` mapping.
     * ``filter``: "harmonic" (default), "none", or any :class:`SafetyFilter`.
     * ``config``: nested mapping of overrides of :class:`EnvConfig`; unknown keys raise.
     * ``reward``: "operator", "adversary" or a callable (see Rewards).
     * ``render_mode``: None, "human" or "rgb_array" (``render_fps = 1/dt``).
+    * ``max_episode_steps``: the episode length, ``config.max_steps`` (a different
+      ``max_steps`` in ``config`` raises ConfigError). The env is registered without a
+      TimeLimit: the kernel truncates, so ``config={"max_steps": 3000}`` and
+      ``max_episode_steps=3000`` both give 3000-step episodes. ``gym.make(...,
+      max_episode_steps=N)`` is gymnasium's own keyword: it adds a TimeLimit of N steps
+      on top, so it can shorten episodes but not lengthen them past ``config.max_steps``.
 
     ## Version History
 
@@ -132,13 +140,14 @@ class SharedControlEnv(gym.Env):
         config: EnvConfig | Mapping[str, Any] | None = None,
         render_mode: str | None = None,
         reward: str | RewardFn | None = None,
+        max_episode_steps: int | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode={render_mode!r} is invalid: choose from "
                 f"{self.metadata['render_modes']}"
             )
-        parts = assemble(scenario, filter, config, reward, "SharedControl-v0")
+        parts = assemble(scenario, filter, config, reward, "SharedControl-v0", max_episode_steps)
         self.config = parts.config
         self.reward_fn = parts.reward_fn
         self.scenario = parts.scenario

@@ -19,6 +19,7 @@ import numbers
 import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -293,6 +294,26 @@ class Scenario:
         """Plain-data form, for files next to results."""
         return asdict(self)
 
+    @classmethod
+    def from_file(cls, path: str | Path) -> Scenario:
+        """A scenario from a ``.toml``, ``.yaml``/``.yml`` or ``.json`` file (see ``scenarios/``).
+
+        The file holds the fields of :class:`Scenario` at its top level (``name``, ``bounds``,
+        ``[[obstacles]]`` tables, ``start``, ``target``, the sampling settings); a field left
+        out takes its default. A missing or unreadable file, a syntax error, an unknown key and
+        an invalid value raise ValueError naming the file.
+        """
+        from shared_env.scenario_files import read_scenario_file
+
+        return scenario_from_mapping(read_scenario_file(path), source=str(path))
+
+    def to_file(self, path: str | Path) -> Path:
+        """Write the scenario as ``.toml``, ``.yaml``/``.yml`` or ``.json`` (by the suffix),
+        atomically; :meth:`from_file` reads it back equal."""
+        from shared_env.scenario_files import write_scenario_file
+
+        return write_scenario_file(self.to_dict(), path)
+
     # --- sampling ------------------------------------------------------------------------------
     def write_spec(
         self,
@@ -503,19 +524,48 @@ def list_scenarios() -> dict[str, str]:
     return {name: factory().description for name, factory in SCENARIOS.items()}
 
 
-def make_scenario(name: str | Scenario, **kwargs: Any) -> Scenario:
-    """A built-in scenario by name (keyword arguments go to its factory), or a Scenario as is."""
-    if isinstance(name, Scenario):
+#: Suffixes of scenario files (:meth:`Scenario.from_file`).
+SCENARIO_FILE_SUFFIXES = (".toml", ".yaml", ".yml", ".json")
+
+
+def is_scenario_file(name: Any) -> bool:
+    """Whether ``name`` is a path (str or Path) with a scenario file's suffix."""
+    return isinstance(name, (str, Path)) and Path(name).suffix.lower() in SCENARIO_FILE_SUFFIXES
+
+
+def make_scenario(name: str | Path | Scenario | Mapping[str, Any], **kwargs: Any) -> Scenario:
+    """A built-in scenario by name (keyword arguments go to its factory), a scenario file
+    (``room.toml``, ``room.yaml``, ``room.json``: :meth:`Scenario.from_file`), the mapping of
+    :meth:`Scenario.to_dict` (as ``EnvSpec.to_json`` stores it), or a Scenario as is."""
+    if not isinstance(name, str) or is_scenario_file(name):
         if kwargs:
             raise ValueError("make_scenario: keyword arguments only apply to a scenario name")
-        return name
-    if name not in SCENARIOS:
-        raise ValueError(f"scenario={name!r} is invalid: known scenarios are {sorted(SCENARIOS)}")
+        if isinstance(name, Scenario):
+            return name
+        if isinstance(name, Mapping):
+            return scenario_from_mapping(name)
+        if is_scenario_file(name):
+            return Scenario.from_file(name)
+    if not isinstance(name, str) or name not in SCENARIOS:
+        raise ValueError(
+            f"scenario={name!r} is invalid: known scenarios are {sorted(SCENARIOS)}, or give a "
+            f"scenario file ({'/'.join(SCENARIO_FILE_SUFFIXES)})"
+        )
     return SCENARIOS[name](**kwargs)
 
 
-def scenario_from_mapping(data: Mapping[str, Any]) -> Scenario:
-    """Inverse of :meth:`Scenario.to_dict`; ValueError naming what is wrong in ``data``."""
+def scenario_from_mapping(data: Mapping[str, Any], source: str | None = None) -> Scenario:
+    """Inverse of :meth:`Scenario.to_dict`; ValueError naming what is wrong in ``data`` (and
+    the file ``source`` it was read from, if given)."""
+    if source is None:
+        return _scenario_from_mapping(data)
+    try:
+        return _scenario_from_mapping(data)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"scenario file {source!r}: {error}") from None
+
+
+def _scenario_from_mapping(data: Mapping[str, Any]) -> Scenario:
     if not isinstance(data, Mapping):
         raise ValueError(f"scenario={data!r} is invalid: expected a mapping of its fields")
     known = {f.name for f in fields(Scenario)}

@@ -43,7 +43,8 @@ class SharedControlVectorEnv(VectorEnv):
         num_envs: number of environments.
         scenario, filter, config, reward: as for :class:`SharedControlEnv`.
         render_mode: only None (render single envs to look at episodes).
-        max_episode_steps: overrides ``config.max_steps`` (``make_vec`` passes the spec's).
+        max_episode_steps: sets ``config.max_steps``; a different ``max_steps`` in ``config``
+            raises ConfigError (one episode length, see ``resolve_episode_length``).
         autoreset_mode: gymnasium's ``AutoresetMode`` (or its value): NEXT_STEP (default; the
             step after an episode ends resets that env and ignores its action) or SAME_STEP (the
             env resets within the ending step; the last observation and info are in

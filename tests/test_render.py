@@ -245,7 +245,7 @@ def test_dash_segments_and_stride():
 
 def test_rollout_without_matplotlib_writes_the_final_frame(tmp_path, monkeypatch):
     rollout = load_script("rollout")
-    monkeypatch.setattr(rollout, "has_figures_extra", lambda: False)
+    monkeypatch.setattr("shared_env.cli.rollout.has_figures_extra", lambda: False)
     argv = ["--scenario", "paper-room", "--operator", "idle", "--episodes", "1"]
     argv += ["--config", '{"max_steps": 20}', "--out", str(tmp_path)]
     assert rollout.main(argv) == 0

@@ -522,6 +522,8 @@ def advance(i: int, u_h: float, omega_command: float, a) -> None:
     out[O.TARGET_DISTANCE] = target_distance
     out[O.COLLISION] = 1.0 if collision else 0.0
     out[O.SUCCESS] = 1.0 if success else 0.0
+    out[O.IS_SUCCESS] = out[O.SUCCESS]
+    out[O.COST] = 1.0 if collision or arc_clearance < params[P.COST_MARGIN] else 0.0
     out[O.OUT_OF_BOUNDS] = 1.0 if out_of_bounds else 0.0
     out[O.TERMINATED] = 1.0 if terminated else 0.0
     out[O.TRUNCATED] = 1.0 if truncated else 0.0

@@ -1,0 +1,146 @@
+"""What the commands share: checks of names given on the command line, and of installed extras.
+
+Each check is an argparse ``type=``, so a bad name ends the command with argparse's usage line
+and one ``error:`` line naming the option, the value and the known names (exit status 2),
+before anything is computed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+from pathlib import Path
+
+#: The optional extra that provides each module a command may need.
+EXTRA_OF_MODULE = {
+    "pandas": "bench",
+    "pyarrow": "bench",
+    "tqdm": "bench",
+    "matplotlib": "figures",
+    "imageio": "figures",
+    "imageio_ffmpeg": "figures",
+    "moviepy": "video",
+    "cma": "falsify",
+    "ray": "ray",
+    "stable_baselines3": "rl",
+    "torch": "rl",
+    "rl_zoo3": "zoo",
+}
+
+
+class MissingExtra(SystemExit):
+    """A command needs modules of an optional extra that is not installed (exit status 1)."""
+
+    def __init__(self, command: str, modules: list[str]) -> None:
+        extras = sorted({EXTRA_OF_MODULE.get(m, "dev") for m in modules})
+        spec = ",".join(extras)
+        super().__init__(
+            f"{command} needs {', '.join(modules)}, which is not installed: "
+            f"install shared_env[{spec}] (pip install 'shared_env[{spec}]')"
+        )
+        self.modules = modules
+        self.extras = extras
+
+
+def missing_modules(*modules: str) -> list[str]:
+    """The top-level modules among ``modules`` that cannot be imported."""
+    return [m for m in modules if importlib.util.find_spec(m) is None]
+
+
+def require(command: str, *modules: str) -> None:
+    """Raise :class:`MissingExtra` (one line naming the extra) unless every module is there."""
+    missing = missing_modules(*modules)
+    if missing:
+        raise MissingExtra(command, missing)
+
+
+def _type_error(message: str) -> argparse.ArgumentTypeError:
+    return argparse.ArgumentTypeError(message)
+
+
+def filter_name(value: str) -> str:
+    """argparse type: a registered filter's name."""
+    from shared_env.filters import list_filters
+
+    if value not in list_filters():
+        raise _type_error(f"filter {value!r} is unknown: choose from {list_filters()}")
+    return value
+
+
+def filter_names(value: str) -> str:
+    """argparse type: comma-separated registered filter names."""
+    for name in (part.strip() for part in value.split(",")):
+        if name:
+            filter_name(name)
+    return value
+
+
+def scenario_name(value: str) -> str:
+    """argparse type: a built-in scenario's name (``name:start`` allowed where noted), or a
+    scenario file that loads."""
+    from shared_env.scenarios import SCENARIOS, Scenario, is_scenario_file
+
+    if is_scenario_file(value):
+        try:
+            Scenario.from_file(value)
+        except ValueError as error:
+            raise _type_error(str(error)) from None
+        return value
+    if value.partition(":")[0] not in SCENARIOS:
+        raise _type_error(
+            f"scenario {value!r} is unknown: choose from {sorted(SCENARIOS)} or give a scenario "
+            "file (.toml, .yaml, .json)"
+        )
+    return value
+
+
+def scenario_names(value: str) -> str:
+    """argparse type: comma-separated scenario names or files."""
+    for name in (part.strip() for part in value.split(",")):
+        if name:
+            scenario_name(name)
+    return value
+
+
+def operator_name(value: str) -> str:
+    """argparse type: an operator name of ``agents.OPERATORS``, optionally with arguments
+    (``delayed(tau=0.3)``)."""
+    from agents import OPERATORS, parse_operator_spec
+
+    try:
+        base, _ = parse_operator_spec(value)
+    except ValueError as error:
+        raise _type_error(str(error)) from None
+    if base not in OPERATORS:
+        raise _type_error(f"operator {base!r} is unknown: choose from {sorted(OPERATORS)}")
+    return value
+
+
+def split_names(text: str | None) -> list[str] | None:
+    """Comma-separated names; commas inside parentheses belong to an operator's arguments."""
+    if text is None:
+        return None
+    parts, depth, current = [], 0, ""
+    for char in text:
+        depth += {"(": 1, ")": -1}.get(char, 0)
+        if char == "," and depth == 0:
+            parts.append(current)
+            current = ""
+        else:
+            current += char
+    return [p.strip() for p in [*parts, current] if p.strip()]
+
+
+def operator_names(value: str) -> str:
+    """argparse type: comma-separated operator specs."""
+    for part in split_names(value) or []:
+        operator_name(part)
+    return value
+
+
+def model_file(value: str) -> str:
+    """argparse type: an existing stable-baselines3 model file (.zip)."""
+    path = Path(value)
+    if path.suffix.lower() != ".zip" or not path.is_file():
+        raise _type_error(f"model {value!r} is invalid: no such .zip file")
+    return value

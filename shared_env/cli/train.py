@@ -1,0 +1,188 @@
+"""Train a PPO surrogate operator on SharedControl-v0 with stable-baselines3.
+
+Kinds:
+  cooperative    filter OFF, reach the operator's own target (a competent surrogate that never
+                 learned to lean on the filter)
+  filter-aware   harmonic filter ON, with the intervention penalty w (omega - u_h)^2 dt
+                 (--intervention w)
+  adversary      against the harmonic filter with reward "adversary"; --naturalness w > 0 keeps
+                 it near a competent (goal-seeking) operator, 0 lets it be purely adversarial
+
+Writes <out>/<name>.zip (the SB3 model) next to <out>/<name>.json (how it was trained, with
+wall and CPU time). Torch runs on one thread unless --threads says otherwise (one thread was
+several times faster than torch's default on 2 cores for these small MLPs).
+
+    shared-env train cooperative --steps 300000 --out agents/models
+    shared-env train adversary --naturalness 1.0 --name ppo-adversary-natural
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from typing import Any
+
+from shared_env.analysis.paths import argument_type, config_text, file_stem, output_folder
+from shared_env.cli.common import require, scenario_name
+from shared_env.config import overrides_from_text
+
+#: The surrogate kinds of ``agents.training.KINDS`` (repeated here so that ``--help`` does not
+#: import torch; a test keeps the two equal).
+KINDS = ("cooperative", "filter-aware", "adversary")
+
+
+def ppo_overrides(text: str | None) -> dict[str, Any]:
+    """--ppo as a mapping of PPO keywords; SystemExit naming the option if it is not one."""
+    if text is None:
+        return {}
+    try:
+        data = json.loads(text)
+    except ValueError as error:
+        raise SystemExit(f"--ppo={text!r} is invalid: not JSON ({error})") from error
+    if not isinstance(data, dict):
+        raise SystemExit(f"--ppo={text!r} is invalid: give a JSON object of PPO keywords")
+    policy = data.get("policy_kwargs", {})
+    if not isinstance(policy, dict):
+        raise SystemExit(f"--ppo={text!r} is invalid: policy_kwargs must be an object")
+    return data
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="shared-env train",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("kind", choices=KINDS, help="what the surrogate is trained to do")
+    parser.add_argument(
+        "--name",
+        default=None,
+        type=argument_type(file_stem, "--name"),
+        help="file stem of the model (default ppo-KIND)",
+    )
+    parser.add_argument(
+        "--out",
+        default="runs/operators",
+        type=argument_type(output_folder, "--out"),
+        help="output folder",
+    )
+    parser.add_argument(
+        "--scenario",
+        default="paper-room",
+        type=scenario_name,
+        help="training scenario: a name or a scenario file (.toml/.yaml)",
+    )
+    parser.add_argument("--steps", type=int, default=300_000, help="environment steps in total")
+    parser.add_argument("--num-envs", type=int, default=16, help="parallel envs in the batch")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the envs and of PPO")
+    parser.add_argument(
+        "--intervention", type=float, default=0.1, help="intervention penalty (filter-aware)"
+    )
+    parser.add_argument(
+        "--naturalness", type=float, default=0.0, help="naturalness weight (adversary)"
+    )
+    parser.add_argument(
+        "--config",
+        default=None,
+        type=argument_type(config_text, "--config"),
+        help="JSON EnvConfig overrides",
+    )
+    parser.add_argument(
+        "--ppo",
+        default=None,
+        help='JSON PPO keyword overrides, e.g. \'{"n_steps": 512, "policy_kwargs": '
+        '{"net_arch": [64, 64]}}\'',
+    )
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default 1)")
+    parser.add_argument(
+        "--tensorboard",
+        default=None,
+        type=argument_type(output_folder, "--tensorboard"),
+        help="TensorBoard log folder",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    require("shared-env train", "stable_baselines3", "torch")
+    from agents.training import TrainSpec, save_record, train
+
+    defaults = TrainSpec(kind=args.kind)
+    overrides = ppo_overrides(args.ppo)
+    policy = dict(overrides.pop("policy_kwargs", {}))
+    net_arch = tuple(policy.pop("net_arch", defaults.net_arch))
+    log_std_init = float(policy.pop("log_std_init", defaults.log_std_init))
+    check_ppo_keys(args.ppo, overrides)
+    ppo = {**defaults.ppo, **overrides}
+    if policy:
+        ppo["policy_kwargs"] = policy
+    try:
+        spec = _spec(args, TrainSpec, net_arch, log_std_init, ppo)
+    except (TypeError, ValueError) as error:
+        raise SystemExit(f"--ppo={args.ppo!r} is invalid: {error}") from error
+    name = args.name or f"ppo-{args.kind}"
+    record = train(
+        spec,
+        args.out,
+        name,
+        threads=args.threads,
+        tensorboard=args.tensorboard,
+        progress=not args.no_progress,
+    )
+    record["command"] = shlex.join(["shared-env", "train", *(argv or sys.argv[1:])])
+    path = save_record(record, args.out)
+    print(
+        f"trained {name}: {record['steps_trained']} steps in {record['wall_time_s']} s wall, "
+        f"{record['cpu_time_s']} s CPU; wrote {args.out}/{record['model']} and {path}"
+    )
+    return 0
+
+
+def check_ppo_keys(text: str | None, overrides: dict[str, Any]) -> None:
+    """SystemExit naming --ppo when a key is not a keyword of SB3's PPO (or one the training
+    sets itself)."""
+    import inspect
+
+    from stable_baselines3 import PPO
+
+    known = set(inspect.signature(PPO.__init__).parameters) - {"self", "policy", "env"}
+    reserved = {"seed", "device", "verbose", "tensorboard_log"}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise SystemExit(f"--ppo={text!r} is invalid: {unknown} are not PPO keywords")
+    taken = sorted(set(overrides) & reserved)
+    if taken:
+        raise SystemExit(
+            f"--ppo={text!r} is invalid: {taken} are set by --seed, --tensorboard and the trainer"
+        )
+
+
+def _spec(
+    args: argparse.Namespace,
+    spec_class: Any,
+    net_arch: tuple[int, ...],
+    log_std_init: float,
+    ppo: dict[str, Any],
+) -> Any:
+    """The TrainSpec of the command line."""
+    return spec_class(
+        kind=args.kind,
+        scenario=args.scenario,
+        total_steps=args.steps,
+        num_envs=args.num_envs,
+        seed=args.seed,
+        intervention=args.intervention,
+        naturalness=args.naturalness,
+        config=overrides_from_text(args.config),
+        net_arch=net_arch,
+        log_std_init=log_std_init,
+        ppo=ppo,
+    )
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

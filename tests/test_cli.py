@@ -1,0 +1,227 @@
+"""The ``shared-env`` command line: dispatch, clean errors, missing extras, fast help."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import tomllib
+from script_loading import load_script
+
+import shared_env.cli as cli
+from shared_env.cli import common
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = ["--config", '{"max_steps": 20, "guarantees": "ignore"}', "--no-figures"]
+
+
+def test_console_script_is_declared_and_resolves():
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    module, _, name = project["scripts"]["shared-env"].partition(":")
+    assert module == "shared_env.cli" and getattr(cli, name) is cli.main
+
+
+def test_usage_and_unknown_commands(capsys):
+    assert cli.main(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert all(name in out for name in cli.COMMANDS)
+    assert cli.main([]) == 2
+    assert cli.main(["roll"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown command 'roll'" in err[0]
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["rollout", "--filter", "nope"], "filter 'nope' is unknown"),
+        (["rollout", "--operator", "nobody"], "operator 'nobody' is unknown"),
+        (["rollout", "--scenario", "moon"], "scenario 'moon' is unknown"),
+        (["rollout", "--scenario", "missing.toml"], "no such file"),
+        (["rollout", "--model", "missing.zip"], "no such .zip file"),
+        (["evaluate", "--operators", "goal-seeking", "nobody"], "operator 'nobody'"),
+        (["evaluate", "--scenario", "moon"], "scenario 'moon'"),
+        (["benchmark", "--filters", "harmonic,nope"], "filter 'nope'"),
+        (["benchmark", "--operators", "delayed(tau=0.3),nobody"], "operator 'nobody'"),
+        (["benchmark", "--scenarios", "paper-room,moon"], "scenario 'moon'"),
+        (["falsify", "--filter", "nope"], "filter 'nope'"),
+        (["falsify", "--scenario", "moon"], "scenario 'moon'"),
+        (["teleop", "--filter", "nope"], "filter 'nope'"),
+        (["train", "cooperative", "--scenario", "moon"], "scenario 'moon'"),
+        (["train", "sprinter"], "invalid choice"),
+    ],
+)
+def test_bad_names_end_with_one_error_line_and_status_2(argv, expected, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(argv)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    errors = [line for line in err.splitlines() if "error:" in line]
+    assert len(errors) == 1 and expected in errors[0]
+
+
+def test_help_imports_no_heavy_module():
+    code = (
+        "import sys\n"
+        "from shared_env.cli import main\n"
+        f"for command in {sorted(set(cli.COMMANDS) - {'reproduce'})!r}:\n"
+        "    try:\n"
+        "        main([command, '--help'])\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        "heavy = ['torch', 'stable_baselines3', 'matplotlib', 'pandas', 'tqdm', 'cma', 'ray']\n"
+        "print('LOADED', [m for m in heavy if m in sys.modules])\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True
+    )
+    assert "LOADED []" in result.stdout
+
+
+def test_a_missing_extra_is_one_line_naming_the_extra(monkeypatch, capsys):
+    real = common.importlib.util.find_spec
+    monkeypatch.setattr(
+        common.importlib.util,
+        "find_spec",
+        lambda name, *a: None if name == "tqdm" else real(name, *a),
+    )
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["benchmark", "--preset", "smoke"])
+    message = str(exit_info.value.code)
+    assert "needs tqdm" in message and "install shared_env[bench]" in message
+
+
+def test_a_module_missing_at_run_time_is_reported_by_extra(monkeypatch):
+    def needs_pandas(argv):
+        raise ModuleNotFoundError("No module named 'pandas'", name="pandas")
+
+    monkeypatch.setattr("shared_env.cli.rollout.main", needs_pandas)
+    with pytest.raises(common.MissingExtra, match=r"install shared_env\[bench\]"):
+        cli.main(["rollout"])
+
+
+def test_a_command_missing_from_the_installation_is_one_line(monkeypatch, capsys):
+    monkeypatch.setitem(cli.COMMANDS, "reproduce", ("shared_env.no_such_module", "x"))
+    assert cli.main(["reproduce"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not available" in err[0]
+
+
+def test_scripts_are_thin_wrappers_of_the_commands():
+    from shared_env.cli import benchmark, evaluate, falsify, rollout, teleop, train
+
+    pairs = {
+        "rollout": rollout,
+        "benchmark": benchmark,
+        "falsify": falsify,
+        "teleop": teleop,
+        "train_operator": train,
+        "evaluate_operator": evaluate,
+    }
+    for script, module in pairs.items():
+        assert load_script(script).main is module.main
+
+
+def test_rollout_takes_a_scenario_file(tmp_path, capsys):
+    from shared_env.scenarios import paper_single
+
+    path = paper_single().to_file(tmp_path / "single.toml")
+    out = tmp_path / "out"
+    argv = ["rollout", "--scenario", str(path), "--operator", "idle", "--episodes", "1"]
+    assert cli.main([*argv, *SMALL, "--out", str(out)]) == 0
+    written = json.loads((out / "config.json").read_text())
+    assert written["scenario"]["name"] == "paper-single"
+
+
+# --- benchmark output folders -------------------------------------------------------------
+
+
+def benchmark_args(*extra: str) -> list[str]:
+    tiny = ["--filters", "none", "--operators", "idle", "--scenarios", "paper-single"]
+    return [*tiny, "--seeds", "1", "--set", "max_steps=20", "--no-progress", *extra]
+
+
+def test_each_changed_sweep_gets_its_own_default_folder():
+    from shared_env.cli.benchmark import build_sweep, default_out, parse_args
+
+    def folder(*argv: str) -> str:
+        args = parse_args(list(argv))
+        return default_out(build_sweep(args), args.preset)
+
+    assert folder() == "runs/benchmark-default"
+    assert folder("--preset", "smoke") == "runs/benchmark-smoke"
+    changed = folder("--axis", "dt=0.02,0.1")
+    assert changed.startswith("runs/benchmark-default-") and changed != "runs/benchmark-default"
+    assert folder("--axis", "dt=0.02,0.1") == changed
+    assert folder("--axis", "dt=0.02,0.05") != changed
+
+
+def test_ray_engine_with_every_cell_cached_says_it_reused_them(tmp_path, capsys):
+    out = tmp_path / "bench"
+    assert cli.main(["benchmark", *benchmark_args("--out", str(out))]) == 0
+    assert "ran 1 cells, reused 0" in capsys.readouterr().out
+    assert cli.main(["benchmark", *benchmark_args("--out", str(out), "--engine", "ray")]) == 0
+    text = capsys.readouterr().out
+    assert "ran 0 cells, reused 1" in text
+    assert "every cell was reused" in text and "Ray was not started" in text
+
+
+# --- train, and models by path ------------------------------------------------------------
+
+
+def test_train_kinds_match_the_trainer():
+    training = pytest.importorskip("agents.training")
+    from shared_env.cli.train import KINDS
+
+    assert KINDS == training.KINDS
+
+
+@pytest.mark.parametrize(
+    ("ppo", "match"),
+    [
+        ("{bad", "not JSON"),
+        ("[1]", "JSON object"),
+        ('{"n_stepz": 3}', "not PPO keywords"),
+        ('{"seed": 3}', "set by --seed"),
+        ('{"policy_kwargs": 3}', "policy_kwargs must be an object"),
+    ],
+)
+def test_bad_ppo_overrides_are_one_line(ppo, match):
+    pytest.importorskip("stable_baselines3")
+    with pytest.raises(SystemExit, match=match):
+        cli.main(["train", "cooperative", "--ppo", ppo, "--no-progress"])
+
+
+def test_train_with_a_network_size_then_evaluate_and_rollout_the_model(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    models = tmp_path / "models"
+    ppo = {"n_steps": 16, "batch_size": 32, "n_epochs": 1, "policy_kwargs": {"net_arch": [8, 4]}}
+    argv = ["train", "cooperative", "--steps", "32", "--num-envs", "2", "--no-progress"]
+    argv += ["--ppo", json.dumps(ppo), "--out", str(models), "--name", "tiny"]
+    assert cli.main(argv) == 0
+    record = json.loads((models / "tiny.json").read_text())
+    assert record["spec"]["net_arch"] == [8, 4]
+    from agents.sb3 import load_sb3_model
+
+    model = load_sb3_model(models / "tiny.zip")
+    layers = [
+        m.out_features for m in model.policy.mlp_extractor.policy_net if hasattr(m, "out_features")
+    ]
+    assert layers == [8, 4]
+
+    evaluation = tmp_path / "evaluation"
+    argv = ["evaluate", "--model", str(models / "tiny.zip"), "--episodes", "2"]
+    argv += ["--config", '{"max_steps": 20}', "--out", str(evaluation)]
+    assert cli.main(argv) == 0
+    assert "tiny" in (evaluation / "evaluation.csv").read_text()
+    settings = json.loads((evaluation / "evaluation.json").read_text())
+    assert settings["operators"] == ["tiny"]
+
+    rollout = tmp_path / "rollout"
+    argv = ["rollout", "--model", str(models / "tiny.zip"), "--episodes", "1"]
+    assert cli.main([*argv, *SMALL, "--out", str(rollout)]) == 0
+    assert json.loads((rollout / "config.json").read_text())["model"] == str(models / "tiny.zip")
