@@ -6,8 +6,8 @@
 #
 # --num-threads 1: torch on one thread is several times faster than its default on small MLPs.
 # The default (cooperative-like) env: harmonic filter, operator reward. Other kinds set
-# env_kwargs, e.g. env_kwargs: "dict(filter='none')" (cooperative) or
-# env_kwargs: "dict(reward='adversary')" (adversary).
+# env_kwargs (a YAML mapping), e.g. filter: none (cooperative) or reward: adversary
+# (adversary).
 shared_env/SharedControl-v0:
   n_envs: 16
   n_timesteps: !!float 3e5
@@ -21,4 +21,6 @@ shared_env/SharedControl-v0:
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0)"
-  env_kwargs: "dict(config={'guarantees': 'ignore'})"
+  env_kwargs:
+    config:
+      guarantees: ignore

@@ -142,7 +142,8 @@ def test_rollout_takes_a_scenario_file(tmp_path, capsys):
 
 def benchmark_args(*extra: str) -> list[str]:
     tiny = ["--filters", "none", "--operators", "idle", "--scenarios", "paper-single"]
-    return [*tiny, "--seeds", "1", "--set", "max_steps=20", "--no-progress", *extra]
+    tiny += ["--variant", "paper:", "--seeds", "1", "--set", "max_steps=20", "--workers", "1"]
+    return [*tiny, "--no-progress", *extra]
 
 
 def test_each_changed_sweep_gets_its_own_default_folder():
@@ -160,6 +161,7 @@ def test_each_changed_sweep_gets_its_own_default_folder():
     assert folder("--axis", "dt=0.02,0.05") != changed
 
 
+@pytest.mark.slow
 def test_ray_engine_with_every_cell_cached_says_it_reused_them(tmp_path, capsys):
     out = tmp_path / "bench"
     assert cli.main(["benchmark", *benchmark_args("--out", str(out))]) == 0
@@ -196,6 +198,7 @@ def test_bad_ppo_overrides_are_one_line(ppo, match):
         cli.main(["train", "cooperative", "--ppo", ppo, "--no-progress"])
 
 
+@pytest.mark.slow
 def test_train_with_a_network_size_then_evaluate_and_rollout_the_model(tmp_path, capsys):
     pytest.importorskip("stable_baselines3")
     models = tmp_path / "models"

@@ -153,10 +153,11 @@ def test_gymnasium_record_video_writes_an_episode(tmp_path):
         config={**QUIET, "max_steps": 10},
         render_mode="rgb_array",
     )
-    env = RecordVideo(env, str(tmp_path), episode_trigger=lambda k: k == 0, disable_logger=True)
+    folder = tmp_path / "videos"
+    env = RecordVideo(env, str(folder), episode_trigger=lambda k: k == 0, disable_logger=True)
     episode_length(env)
     env.close()
-    videos = list(tmp_path.glob("*.mp4"))
+    videos = list(folder.glob("*.mp4"))
     assert len(videos) == 1 and videos[0].stat().st_size > 0
 
 
@@ -173,11 +174,12 @@ def test_sb3_vec_video_recorder_over_single_envs(tmp_path):
             render_mode="rgb_array",
         )
 
+    folder = tmp_path / "videos"
     envs = VecVideoRecorder(
-        DummyVecEnv([make]), str(tmp_path), record_video_trigger=lambda s: s == 0, video_length=8
+        DummyVecEnv([make]), str(folder), record_video_trigger=lambda s: s == 0, video_length=8
     )
     envs.reset()
     for _ in range(9):
         envs.step(np.zeros((1, 1)))
     envs.close()
-    assert [p.suffix for p in tmp_path.glob("*.mp4")] == [".mp4"]
+    assert [p.suffix for p in folder.glob("*.mp4")] == [".mp4"]

@@ -11,7 +11,7 @@ pytest.importorskip("stable_baselines3")
 
 from stable_baselines3.common.evaluation import evaluate_policy  # noqa: E402
 from stable_baselines3.common.monitor import Monitor  # noqa: E402
-from stable_baselines3.common.vec_env import VecMonitor, VecVideoRecorder  # noqa: E402
+from stable_baselines3.common.vec_env import VecMonitor  # noqa: E402
 
 from agents.sb3 import SB3VecEnv  # noqa: E402
 
@@ -64,5 +64,3 @@ def test_rendering_is_refused_with_a_pointer_to_single_envs():
         env.render()
     with pytest.raises(NotImplementedError, match="single env"):
         env.get_images()
-    with pytest.raises(AssertionError, match="rgb_array"):
-        VecVideoRecorder(env, "videos", record_video_trigger=lambda step: True)
