@@ -36,8 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from shared_env.analysis.io import atomic_write_text
-
-SUFFIXES = (".toml", ".yaml", ".yml", ".json")
+from shared_env.scenarios import SCENARIO_FILE_SUFFIXES as SUFFIXES
 
 
 def _suffix(path: Path) -> str:

@@ -59,9 +59,8 @@ def test_bad_names_end_with_one_error_line_and_status_2(argv, expected, capsys):
         cli.main(argv)
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
-    assert "Traceback" not in err
-    errors = [line for line in err.splitlines() if "error:" in line]
-    assert len(errors) == 1 and expected in errors[0]
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "error:" in lines[0] and expected in lines[0]
 
 
 def test_help_imports_no_heavy_module():

@@ -3,8 +3,7 @@
 Each command's module is imported only when it runs, and none imports torch,
 stable-baselines3, pandas or matplotlib before its arguments are parsed, so ``--help`` is quick.
 A command that needs an optional extra which is not installed says which one in one line
-(exit status 1); a bad name or value ends with argparse's usage and one ``error:`` line (exit
-status 2).
+(exit status 1); a bad name or value ends with one ``error:`` line (exit status 2).
 """
 
 from __future__ import annotations

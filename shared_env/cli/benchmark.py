@@ -34,7 +34,14 @@ from typing import Any
 from agents import OPERATORS, make_operator
 from shared_env.analysis.benchmark import PRESETS, Sweep, run_sweep
 from shared_env.analysis.paths import argument_type, output_folder
-from shared_env.cli.common import filter_names, operator_names, require, scenario_names, split_names
+from shared_env.cli.common import (
+    CommandParser,
+    filter_names,
+    operator_names,
+    require,
+    scenario_names,
+    split_names,
+)
 from shared_env.config import EnvConfig
 from shared_env.filters import list_filters
 from shared_env.scenarios import SCENARIOS
@@ -86,7 +93,7 @@ def parse_variant(text: str) -> tuple[str, dict[str, Any]]:
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(
+    parser = CommandParser(
         prog="shared-env benchmark",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,

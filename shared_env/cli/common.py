@@ -1,7 +1,7 @@
 """What the commands share: checks of names given on the command line, and of installed extras.
 
-Each check is an argparse ``type=``, so a bad name ends the command with argparse's usage line
-and one ``error:`` line naming the option, the value and the known names (exit status 2),
+Each check is an argparse ``type=``, so a bad name ends the command with one ``error:`` line
+naming the option, the value and the known names (exit status 2, :class:`CommandParser`),
 before anything is computed.
 """
 
@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 from pathlib import Path
+from typing import NoReturn
 
 #: The optional extra that provides each module a command may need.
 EXTRA_OF_MODULE = {
@@ -144,3 +145,11 @@ def model_file(value: str) -> str:
     if path.suffix.lower() != ".zip" or not path.is_file():
         raise _type_error(f"model {value!r} is invalid: no such .zip file")
     return value
+
+
+class CommandParser(argparse.ArgumentParser):
+    """argparse's parser, whose errors are one line: ``PROG: error: MESSAGE`` (exit status 2),
+    without the usage block (``--help`` shows it)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (--help lists the options)\n")

@@ -22,7 +22,7 @@ from agents import OPERATORS, PPO_MODELS, make_operator
 from agents.evaluation import OUTCOMES, evaluation_rows, markdown_table
 from shared_env.analysis.io import atomic_write_text, write_csv, write_json
 from shared_env.analysis.paths import argument_type, output_folder
-from shared_env.cli.common import model_file, operator_name, require, scenario_name
+from shared_env.cli.common import CommandParser, model_file, operator_name, require, scenario_name
 from shared_env.config import EnvConfig, overrides_from_text
 
 ADVERSARIES = {"ppo-adversary", "ppo-adversary-natural", "worst-case", "persistent-turn"}
@@ -30,7 +30,7 @@ DEFAULT_OPERATORS = [*PPO_MODELS, "goal-seeking", "worst-case", "persistent-turn
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(
+    parser = CommandParser(
         prog="shared-env evaluate",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,

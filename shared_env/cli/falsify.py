@@ -28,7 +28,7 @@ from shared_env.analysis.falsify import (
     falsify,
 )
 from shared_env.analysis.metrics import format_table
-from shared_env.cli.common import filter_name, require, scenario_name
+from shared_env.cli.common import CommandParser, filter_name, require, scenario_name
 from shared_env.config import overrides_from_text
 from shared_env.scenarios import is_scenario_file
 
@@ -45,7 +45,7 @@ def parse_list(text: str, known: list[str], flag: str) -> list[str]:
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(
+    parser = CommandParser(
         prog="shared-env falsify",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,

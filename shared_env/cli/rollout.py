@@ -35,7 +35,14 @@ from shared_env.analysis.io import write_csv, write_json
 from shared_env.analysis.metrics import CORE_METRICS, episode_summary, format_table
 from shared_env.analysis.paths import argument_type, config_text, input_file, output_folder
 from shared_env.analysis.rollout import Trajectory, run_episode
-from shared_env.cli.common import filter_name, model_file, operator_name, require, scenario_name
+from shared_env.cli.common import (
+    CommandParser,
+    filter_name,
+    model_file,
+    operator_name,
+    require,
+    scenario_name,
+)
 from shared_env.config import overrides_from_text
 
 #: Output folder of rollouts, and of replays (so a replay never overwrites a rollout's files).
@@ -46,7 +53,7 @@ DEFAULT_STRIDE = {"mp4": 1, "gif": 3}
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(
+    parser = CommandParser(
         prog="shared-env rollout",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,

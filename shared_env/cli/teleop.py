@@ -27,12 +27,12 @@ from pathlib import Path
 import shared_env
 from agents.keyboard import DEFAULT_RATE, TeleopSession
 from shared_env.analysis.paths import argument_type, config_text, output_folder
-from shared_env.cli.common import filter_name, scenario_name
+from shared_env.cli.common import CommandParser, filter_name, scenario_name
 from shared_env.config import overrides_from_text
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(
+    parser = CommandParser(
         prog="shared-env teleop",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -25,7 +25,7 @@ import sys
 from typing import Any
 
 from shared_env.analysis.paths import argument_type, config_text, file_stem, output_folder
-from shared_env.cli.common import require, scenario_name
+from shared_env.cli.common import CommandParser, require, scenario_name
 from shared_env.config import overrides_from_text
 
 #: The surrogate kinds of ``agents.training.KINDS`` (repeated here so that ``--help`` does not
@@ -50,7 +50,7 @@ def ppo_overrides(text: str | None) -> dict[str, Any]:
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(
+    parser = CommandParser(
         prog="shared-env train",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
