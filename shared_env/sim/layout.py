@@ -355,6 +355,7 @@ OUTPUTS: tuple[Output, ...] = (
         "invalid_state",
         "flag",
         "the state became non-finite (NaN or inf); the episode ends",
+    ),
     Output("IS_SUCCESS", "is_success", "flag", "success, under the key SB3 and rl-zoo3 log"),
     Output(
         "COST",
