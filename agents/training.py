@@ -58,6 +58,8 @@ class TrainSpec:
         intervention: weight of the intervention penalty (``filter-aware``).
         naturalness: weight of the naturalness term (``adversary``).
         config: further EnvConfig overrides.
+        against: the safety filter an ``adversary`` trains against (a name of
+            :func:`shared_env.list_filters`; the harmonic filter by default).
         net_arch: hidden layer sizes of the policy and value MLPs.
         log_std_init: initial log standard deviation of the Gaussian policy (-1: std 0.37, so
             early exploration is not mostly saturated full turns that circle on the spot).
@@ -72,6 +74,7 @@ class TrainSpec:
     intervention: float = 0.1
     naturalness: float = 0.0
     config: dict[str, Any] = field(default_factory=dict)
+    against: str = "harmonic"
     net_arch: tuple[int, ...] = (64, 64)
     log_std_init: float = -1.0
     ppo: dict[str, Any] = field(
@@ -98,12 +101,18 @@ class TrainSpec:
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"{name}={value!r} is invalid: must be finite and >= 0")
+        if self.against not in shared_env.list_filters():
+            raise ValueError(
+                f"against={self.against!r} is invalid: choose from {shared_env.list_filters()}"
+            )
         if not self.net_arch or any(int(n) < 1 for n in self.net_arch):
             raise ValueError(f"net_arch={self.net_arch!r} is invalid: give positive layer sizes")
 
     @property
     def filter(self) -> str:
         """The safety filter the surrogate trains behind."""
+        if self.kind == "adversary":
+            return self.against
         return "none" if self.kind == "cooperative" else "harmonic"
 
     @property

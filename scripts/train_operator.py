@@ -5,8 +5,12 @@ Kinds:
                  learned to lean on the filter)
   filter-aware   harmonic filter ON, with the intervention penalty w (omega - u_h)^2 dt
                  (--intervention w)
-  adversary      against the harmonic filter with reward "adversary"; --naturalness w > 0 keeps
-                 it near a competent (goal-seeking) operator, 0 lets it be purely adversarial
+  adversary      against a safety filter (--against, harmonic by default) with reward
+                 "adversary"; --naturalness w > 0 keeps it near a competent (goal-seeking)
+                 operator, 0 lets it be purely adversarial. --sweep W1,W2,... trains one adversary
+                 per weight and per filter of --against (comma-separated) and draws the
+                 natural-versus-adversarial frontier (collision rate with its Wilson 95% interval
+                 against the gap to the goal-seeking operator), one figure per filter
 
 Writes <out>/<name>.zip (the SB3 model) next to <out>/<name>.json (how it was trained, with
 wall and CPU time). Torch runs on one thread unless --threads says otherwise (one thread was
@@ -14,15 +18,20 @@ several times faster than torch's default on 2 cores for these small MLPs).
 
     python scripts/train_operator.py cooperative --steps 300000 --out agents/models
     python scripts/train_operator.py adversary --naturalness 1.0 --name ppo-adversary-natural
+    python scripts/train_operator.py adversary --against cbf --steps 150000
+    python scripts/train_operator.py adversary --against harmonic,cbf,traded,none \
+        --sweep 0,0.25,1,4 --steps 150000 --out runs/adversaries --figures docs/figures
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import shlex
 import sys
 
+import shared_env
 from agents.training import KINDS, TrainSpec, save_record, train
 from shared_env.analysis.paths import argument_type, config_text, file_stem, output_folder
 from shared_env.config import overrides_from_text
@@ -56,6 +65,25 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--naturalness", type=float, default=0.0, help="naturalness weight (adversary)"
     )
     parser.add_argument(
+        "--against",
+        default="harmonic",
+        help="filter an adversary trains against (comma-separated with --sweep)",
+    )
+    parser.add_argument(
+        "--sweep",
+        default=None,
+        help="comma-separated naturalness weights: train one adversary per weight and filter",
+    )
+    parser.add_argument(
+        "--episodes", type=int, default=400, help="evaluation episodes per model (--sweep)"
+    )
+    parser.add_argument(
+        "--figures",
+        default=None,
+        type=argument_type(output_folder, "--figures"),
+        help="folder of the frontier figures and table (--sweep; default --out)",
+    )
+    parser.add_argument(
         "--config",
         default=None,
         type=argument_type(config_text, "--config"),
@@ -73,8 +101,36 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
+def parse_names(text: str, flag: str) -> list[str]:
+    """Comma-separated filter names, each one of :func:`shared_env.list_filters`."""
+    known = shared_env.list_filters()
+    names = [part.strip() for part in text.split(",") if part.strip()]
+    for name in names:
+        if name not in known:
+            raise SystemExit(f"{flag}={text!r} is invalid: {name!r} is not one of {known}")
+    if not names:
+        raise SystemExit(f"{flag}={text!r} is invalid: name at least one of {known}")
+    return names
+
+
+def parse_weights(text: str) -> list[float]:
+    """Comma-separated naturalness weights, each finite and >= 0."""
+    try:
+        weights = [float(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise SystemExit(f"--sweep={text!r} is invalid: give numbers, e.g. 0,0.25,1,4") from None
+    if not weights or any(not math.isfinite(w) or w < 0 for w in weights):
+        raise SystemExit(f"--sweep={text!r} is invalid: give finite weights >= 0")
+    return weights
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    against = parse_names(args.against, "--against")
+    if args.kind != "adversary" and (args.against != "harmonic" or args.sweep):
+        raise SystemExit(f"--against and --sweep are for kind 'adversary', not {args.kind!r}")
+    if len(against) > 1 and not args.sweep:
+        raise SystemExit(f"--against={args.against!r} is invalid: one filter without --sweep")
     defaults = TrainSpec(kind=args.kind)
     ppo = {**defaults.ppo, **(json.loads(args.ppo) if args.ppo else {})}
     spec = TrainSpec(
@@ -87,8 +143,33 @@ def main(argv: list[str] | None = None) -> int:
         naturalness=args.naturalness,
         config=overrides_from_text(args.config),
         ppo=ppo,
+        against=against[0],
     )
-    name = args.name or f"ppo-{args.kind}"
+    command = shlex.join(["python", "scripts/train_operator.py", *(argv or sys.argv[1:])])
+    if args.sweep:
+        from agents.frontier import frontier
+
+        if args.episodes < 1:
+            raise SystemExit(f"--episodes={args.episodes!r} is invalid: must be >= 1")
+        result = frontier(
+            spec,
+            against,
+            parse_weights(args.sweep),
+            args.out,
+            figures=args.figures,
+            episodes=args.episodes,
+            threads=args.threads,
+            progress=not args.no_progress,
+            command=command,
+        )
+        print(result["table_markdown"], end="")
+        print("wrote " + ", ".join(str(p) for p in result["written"]))
+        return 0
+    name = args.name or (
+        f"ppo-{args.kind}"
+        if spec.kind != "adversary" or spec.against == "harmonic"
+        else f"ppo-adversary-{spec.against}"
+    )
     record = train(
         spec,
         args.out,
@@ -97,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
         tensorboard=args.tensorboard,
         progress=not args.no_progress,
     )
-    record["command"] = shlex.join(["python", "scripts/train_operator.py", *(argv or sys.argv[1:])])
+    record["command"] = command
     path = save_record(record, args.out)
     print(
         f"trained {name}: {record['steps_trained']} steps in {record['wall_time_s']} s wall, "
