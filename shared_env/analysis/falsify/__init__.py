@@ -35,6 +35,18 @@ The remaining coordinates are the input family's parameters (see :data:`FAMILIES
   the adversary of Property 2, Eq. 19); otherwise a saturated turn toward the nearest
   obstacle's centre, a = clip(AIM_GAIN bearing, -1, 1).
 
+The families above lean on the harmonic filter: its zones mark the entry, and theta_tilde is its
+field's heading error. The observation-only families (:data:`OBSERVATION_FAMILIES`) read nothing
+but the observation, so they search any filter as hard as the harmonic one:
+
+* ``bearing-feedback``: a = clip(g beta + b, -1, 1) throughout, beta the bearing of the nearest
+  obstacle's centre in the robot frame, g in [-FEEDBACK_GAIN, FEEDBACK_GAIN], b in [-1, 1]
+  (g > 0 steers at the obstacle, b offsets the aim toward a tangent);
+* ``feedback-then-constant``: that feedback until the nearest obstacle's clearance first drops
+  below s in [0, SWITCH_CLEARANCE], then a constant c in [-1, 1];
+* ``feedback-then-bang-bang``: the same switch, then c and -c alternately, each held a half
+  period T in HALF_PERIOD (a chattering input that flips the side a filter turns to).
+
 Deflections are rounded to float32, the precision of the action space, so that a recorded
 session replays exactly. Candidates are evaluated in batches on
 :class:`~shared_env.vector.SharedControlVectorEnv` (one env per candidate, each reset with its
@@ -53,6 +65,7 @@ filter, scenario and configuration).
 
 from shared_env.analysis.falsify.families import (
     FAMILIES,
+    OBSERVATION_FAMILIES,
     SEGMENT_SECONDS,
     SEGMENTS,
     FamilyOperator,
@@ -69,6 +82,7 @@ __all__ = [
     "FAMILIES",
     "HORIZON",
     "METHODS",
+    "OBSERVATION_FAMILIES",
     "SEGMENTS",
     "SEGMENT_SECONDS",
     "START_KINDS",
