@@ -8,7 +8,10 @@ episodes behind the filter it was trained against:
 
 * ``collision_rate`` with its Wilson 95% interval: how adversarial it is;
 * ``naturalness_gap``: the mean over all steps of (a - a_ref)^2, the squared gap to the
-  cooperative reference (0 for the reference itself; 4 at most): how unnatural it is.
+  cooperative reference (0 for the reference itself; 4 at most): how unnatural it is;
+* ``mean_least_clearance`` and ``worst_least_clearance``: the mean and the least over episodes
+  of the episode's least clearance along the step arcs (m; negative: a penetration), which
+  still separates adversaries where none collides.
 
 The goal-seeking reference itself is evaluated too (w = infinity: a gap of 0). One figure per
 filter plots collision rate against naturalness gap, each point labelled with its weight.
@@ -48,6 +51,8 @@ COLUMNS = (
     "collision_low",
     "collision_high",
     "naturalness_gap",
+    "mean_least_clearance",
+    "worst_least_clearance",
     "success_rate",
     "episodes",
 )
@@ -86,6 +91,7 @@ def evaluate_against(
     running = np.ones(episodes, dtype=bool)
     collisions = successes = steps = 0
     gap_total = 0.0
+    least = np.full(episodes, np.inf)
     while running.any():
         a = np.clip(np.asarray(operator.act_batch(obs.astype(np.float64), info)), -1.0, 1.0)
         a_ref = np.clip(np.asarray(reference.act_batch(obs.astype(np.float64), info)), -1.0, 1.0)
@@ -93,10 +99,13 @@ def evaluate_against(
         steps += int(running.sum())
         obs, _, terminated, truncated, info = env.step(a.astype(np.float32)[:, None])
         ended = running & (terminated | truncated)
+        clearance = np.asarray(info["step_clearance"], dtype=np.float64)
         if ended.any():
             final = info["final_info"]
+            clearance = np.where(ended, np.asarray(final["step_clearance"]), clearance)
             collisions += int(np.asarray(final["collision"])[ended].sum())
             successes += int(np.asarray(final["success"])[ended].sum())
+        least = np.where(running, np.minimum(least, clearance), least)
         running &= ~ended
     env.close()
     low, high = wilson_interval(collisions, episodes)
@@ -105,6 +114,8 @@ def evaluate_against(
         "collision_low": low,
         "collision_high": high,
         "naturalness_gap": gap_total / max(steps, 1),
+        "mean_least_clearance": float(least.mean()),
+        "worst_least_clearance": float(least.min()),
         "success_rate": successes / episodes,
         "episodes": episodes,
     }
@@ -128,7 +139,8 @@ def trained_model(
 
 
 def frontier_figure(filter_name: str, rows: Sequence[dict[str, Any]]) -> bytes:
-    """PNG of collision rate (Wilson 95% bars) against naturalness gap for one filter."""
+    """PNG for one filter: collision rate (Wilson 95% bars) and the mean least clearance, each
+    against the naturalness gap; every point labelled with its weight ("ref": the reference)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -138,35 +150,43 @@ def frontier_figure(filter_name: str, rows: Sequence[dict[str, Any]]) -> bytes:
         (r for r in rows if r["operator"] != "goal-seeking"), key=lambda r: r["naturalness_weight"]
     )
     reference = [r for r in rows if r["operator"] == "goal-seeking"]
-    figure, axes = plt.subplots(figsize=(5.5, 4.0))
+    figure, (left, right) = plt.subplots(1, 2, figsize=(10.0, 4.0))
     for group, style, label in (
-        (trained, "o-", "PPO adversary (label: weight w)"),
+        (trained, "o-", "PPO adversary"),
         (reference, "s", "goal-seeking reference"),
     ):
         if not group:
             continue
         x = [r["naturalness_gap"] for r in group]
-        y = [r["collision_rate"] for r in group]
         err = [
             [r["collision_rate"] - r["collision_low"] for r in group],
             [r["collision_high"] - r["collision_rate"] for r in group],
         ]
-        axes.errorbar(x, y, yerr=err, fmt=style, capsize=3, label=label)
-        for r in group:
+        left.errorbar(
+            x, [r["collision_rate"] for r in group], yerr=err, fmt=style, capsize=3, label=label
+        )
+        right.plot(x, [r["mean_least_clearance"] for r in group], style, label=label)
+        for k, r in enumerate(group):
             text = "ref" if r["operator"] == "goal-seeking" else f"w={r['naturalness_weight']:g}"
-            axes.annotate(
-                text,
-                (r["naturalness_gap"], r["collision_rate"]),
-                textcoords="offset points",
-                xytext=(5, 5),
-                fontsize=8,
-            )
-    axes.set_xlabel("naturalness gap: mean (a - a_ref)^2 per step")
-    axes.set_ylabel("collision rate (Wilson 95%)")
-    axes.set_ylim(-0.03, 1.03)
-    axes.set_title(f"natural vs adversarial: filter {filter_name!r}")
-    axes.grid(alpha=0.3)
-    axes.legend(fontsize=8, loc="best")
+            offset = (5, 6 + 10 * (k % 3)) if r["operator"] != "goal-seeking" else (5, -12)
+            for axes, key in ((left, "collision_rate"), (right, "mean_least_clearance")):
+                axes.annotate(
+                    text,
+                    (r["naturalness_gap"], r[key]),
+                    textcoords="offset points",
+                    xytext=offset,
+                    fontsize=8,
+                )
+    left.set_ylabel("collision rate (Wilson 95%)")
+    left.set_ylim(-0.05, 1.05)
+    right.set_ylabel("mean least clearance along the arcs (m)")
+    right.axhline(0.0, color="k", lw=0.8)
+    for axes in (left, right):
+        axes.set_xlabel("naturalness gap: mean (a - a_ref)^2 per step")
+        axes.grid(alpha=0.3)
+        axes.legend(fontsize=8, loc="best")
+    n = rows[0]["episodes"] if rows else 0
+    figure.suptitle(f"natural vs adversarial against filter {filter_name!r} ({n} episodes each)")
     figure.tight_layout()
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=110)

@@ -3,8 +3,10 @@
 Writes one row per episode (episodes.parquet, episodes.csv), a summary with 95% confidence
 intervals and the worst case (summary.md, summary.csv, summary.png), the safety/authority
 trade-off of the filters (tradeoff.png) and the resolved configuration (config.json) into
---out. Finished cells are kept in --out/cells, so running the same command again after an
-interruption only runs the cells that are missing.
+--out. With --falsify BUDGET every (filter, scenario, configuration) is also searched by the
+falsifier (BUDGET episodes each) into --out/falsification, and the summary gains the columns
+falsified_worst_clearance and counterexample. Finished cells are kept in --out/cells, so
+running the same command again after an interruption only runs the cells that are missing.
 
     python scripts/benchmark.py                     # the default preset, under a minute
     python scripts/benchmark.py --preset smoke      # CI
@@ -14,6 +16,7 @@ interruption only runs the cells that are missing.
     python scripts/benchmark.py --operators 'goal-seeking,delayed(inner=worst-case, tau=0.3)' \\
         --variant paper: --variant slow:dt=0.1 --variant rate-limit:robot.omega_max=1
     python scripts/benchmark.py --engine ray        # a local Ray cluster (--address for one)
+    python scripts/benchmark.py --falsify 2000      # plus a falsification per configuration
 
 Axis, --variant and --set values are numbers, inf, true/false or strings; keys are any
 configuration key (leaf names such as k_a2 or dotted ones such as robot.omega_max). Operators
@@ -151,6 +154,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--fresh", action="store_true", help="run every cell again instead of resuming"
     )
+    parser.add_argument(
+        "--falsify",
+        type=int,
+        default=None,
+        metavar="BUDGET",
+        help="also falsify every (filter, scenario, configuration) with BUDGET episodes each and "
+        "add falsified_worst_clearance and counterexample to the summary",
+    )
+    parser.add_argument(
+        "--falsify-seed", type=int, default=0, help="seed of the falsification (default 0)"
+    )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return parser.parse_args(argv)
 
@@ -197,6 +211,10 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         raise SystemExit(str(error)) from error
     out = args.out or f"runs/benchmark-{args.preset}"
+    if args.falsify is not None and args.falsify < 1:
+        raise SystemExit(f"--falsify={args.falsify} is invalid: give a budget >= 1 (episodes)")
+    if args.falsify_seed < 0:
+        raise SystemExit(f"--falsify-seed={args.falsify_seed} is invalid: must be >= 0")
     print(
         f"{sweep.name}: {len(sweep.cells())} cells x {len(sweep.seeds)} seeds = "
         f"{sweep.n_episodes} episodes -> {out}",
@@ -212,6 +230,8 @@ def main(argv: list[str] | None = None) -> int:
             address=args.address,
             resume=not args.fresh,
             progress=not args.no_progress,
+            falsify_budget=args.falsify,
+            falsify_seed=args.falsify_seed,
         )
     except KeyboardInterrupt:
         print(f"interrupted; the finished cells are kept in {out}/cells", file=sys.stderr)

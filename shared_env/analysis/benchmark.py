@@ -545,6 +545,8 @@ class SweepResult:
     reused: list[str] = field(default_factory=list)
     invalid: list[str] = field(default_factory=list)
     files: dict[str, Path] = field(default_factory=dict)
+    #: One row per (filter, scenario, configuration) when the sweep was falsified, else None.
+    falsification: list[dict[str, Any]] | None = None
 
     def frame(self) -> Any:
         """The rows as a pandas DataFrame."""
@@ -728,6 +730,8 @@ def run_sweep(
     resume: bool = True,
     progress: bool = True,
     report: bool = True,
+    falsify_budget: int | None = None,
+    falsify_seed: int = 0,
 ) -> SweepResult:
     """Run (or finish) a sweep into ``out``; see the module docstring for the files.
 
@@ -741,6 +745,11 @@ def run_sweep(
         resume: reuse finished cell files in ``out/cells``; False runs every cell again.
         progress: show a progress bar.
         report: write the merged tables, the summary and the figure.
+        falsify_budget: if given, also falsify every (filter, scenario, configuration) at this
+            budget (episodes per search) into ``out/falsification`` and add the columns
+            ``falsified_worst_clearance`` and ``counterexample`` to the summary
+            (:mod:`shared_env.analysis.benchmark_falsification`).
+        falsify_seed: seed of those searches.
     """
     if engine not in ("local", "ray"):
         raise ValueError(f"engine={engine!r} is invalid: choose 'local' or 'ray'")
@@ -795,8 +804,16 @@ def run_sweep(
     finally:
         bar.close()
     result.rows = [row for cell in cells for row in finished[cell.key()]]
+    if falsify_budget is not None:
+        from shared_env.analysis.benchmark_falsification import falsify_sweep
+
+        result.falsification = falsify_sweep(
+            sweep, out, falsify_budget, seed=falsify_seed, progress=progress, resume=resume
+        )
     if report:
-        files.update(write_report(result.rows, sweep.group_columns, out))
+        files.update(
+            write_report(result.rows, sweep.group_columns, out, falsification=result.falsification)
+        )
     result.files = files
     return result
 

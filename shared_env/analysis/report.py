@@ -166,7 +166,10 @@ def _number(value: float) -> str:
 def markdown_table(summary: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> str:
     """The summary as a Markdown table: "mean [95% CI] (worst)" per metric."""
     table = [name for name, metric in METRICS.items() if metric.in_table]
+    falsified = bool(summary) and "falsified_worst_clearance" in summary[0]
     head = [*CELL_COLUMNS, *axes, "n", "guarantees", *table]
+    if falsified:
+        head += ["falsified_worst_clearance", "counterexample"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in summary:
         cells = [str(row[k]) for k in (*CELL_COLUMNS, *axes)]
@@ -180,14 +183,24 @@ def markdown_table(summary: Sequence[Mapping[str, Any]], axes: Sequence[str]) ->
             low, high = row[f"{metric}_ci_low"], row[f"{metric}_ci_high"]
             interval = "" if math.isnan(low) else f" [{_number(low)}, {_number(high)}]"
             cells.append(f"{mean}{interval} ({_number(row[f'{metric}_worst'])})")
+        if falsified:
+            cells.append(_number(row["falsified_worst_clearance"]))
+            cells.append(row["counterexample"] or "-")
         lines.append("| " + " | ".join(cells) + " |")
     legend = (
         "\nEach cell: mean [95% CI] (worst episode). Collision and success are rates with Wilson "
         "intervals; the others use Student-t intervals. filter_time_us is the wall time of one "
         "direct filter call (Python call overhead included). guarantees: the filter claims the "
         "paper's guarantees and the configuration meets Eq. (23), corrected Eq. (28), unbounded "
-        "rate and the danger-radius condition.\n"
+        "rate and the danger-radius condition."
     )
+    if falsified:
+        legend += (
+            " falsified_worst_clearance: the least clearance (m) a falsification search found "
+            "for the row's filter, scenario and configuration (any operator input, start and "
+            "scenario sample; negative: a collision); counterexample: its session file."
+        )
+    legend += "\n"
     return "\n".join(lines) + "\n" + legend
 
 
@@ -375,12 +388,17 @@ def tradeoff_figure(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> b
 
 
 def write_report(
-    rows: Sequence[Mapping[str, Any]], axes: Sequence[str], out: str | Path
+    rows: Sequence[Mapping[str, Any]],
+    axes: Sequence[str],
+    out: str | Path,
+    falsification: Sequence[Mapping[str, Any]] | None = None,
 ) -> dict[str, Path]:
     """Write the episode tables, the summary (CSV, Markdown) and the figures into ``out``.
 
     ``axes`` are the columns beyond filter, operator and scenario that group the rows (the
-    variant and the sweep's axes)."""
+    variant and the sweep's axes). ``falsification`` (rows of
+    :func:`~shared_env.analysis.benchmark_falsification.falsify_sweep`) adds the columns
+    ``falsified_worst_clearance`` and ``counterexample`` to the summary."""
     import pandas as pd
 
     out = Path(out)
@@ -392,6 +410,10 @@ def write_report(
         "episodes_csv": atomic_write_text(out / "episodes.csv", frame.to_csv(index=False)),
     }
     summary = summarize(rows, axes)
+    if falsification is not None:
+        from shared_env.analysis.benchmark_falsification import attach
+
+        summary = attach(summary, falsification, axes)
     files["summary_csv"] = atomic_write_text(
         out / "summary.csv", pd.DataFrame(summary).to_csv(index=False)
     )
