@@ -158,6 +158,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--fresh", action="store_true", help="run every cell again instead of resuming"
     )
+    parser.add_argument(
+        "--falsify",
+        type=int,
+        default=None,
+        metavar="BUDGET",
+        help="also falsify every (filter, scenario, configuration) with BUDGET episodes each and "
+        "add falsified_worst_clearance and counterexample to the summary",
+    )
+    parser.add_argument(
+        "--falsify-seed", type=int, default=0, help="seed of the falsification (default 0)"
+    )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return parser.parse_args(argv)
 
@@ -217,6 +228,10 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         raise SystemExit(str(error)) from error
     out = args.out or default_out(sweep, args.preset)
+    if args.falsify is not None and args.falsify < 1:
+        raise SystemExit(f"--falsify={args.falsify} is invalid: give a budget >= 1 (episodes)")
+    if args.falsify_seed < 0:
+        raise SystemExit(f"--falsify-seed={args.falsify_seed} is invalid: must be >= 0")
     print(
         f"{sweep.name}: {len(sweep.cells())} cells x {len(sweep.seeds)} seeds = "
         f"{sweep.n_episodes} episodes -> {out}",
@@ -232,6 +247,8 @@ def main(argv: list[str] | None = None) -> int:
             address=args.address,
             resume=not args.fresh,
             progress=not args.no_progress,
+            falsify_budget=args.falsify,
+            falsify_seed=args.falsify_seed,
         )
     except KeyboardInterrupt:
         print(f"interrupted; the finished cells are kept in {out}/cells", file=sys.stderr)
