@@ -1,4 +1,4 @@
-"""Simulated operators for SharedControl-v0 (they produce joystick actions from observations).
+"""Simulated operators for SharedControl-v1 (they produce joystick actions from observations).
 
 Every operator acts on one observation (d,) or a batch (N, d) and returns (1,) or (N, 1)
 deflections in [-1, 1] (:class:`~agents.base.BaseOperator`). Build one by name with

@@ -1,4 +1,4 @@
-"""stable-baselines3 on the batched SharedControl-v0, and trained SB3 models as operators.
+"""stable-baselines3 on the batched SharedControl-v1, and trained SB3 models as operators.
 
 :class:`SB3VecEnv` lets SB3 train on :class:`~shared_env.vector.SharedControlVectorEnv`
 directly (SB3 does not take a gymnasium ``VectorEnv``). SB3's ``VecEnv`` contract is that an env
@@ -230,7 +230,7 @@ class SB3VecEnv(VecEnv):
 RENDER_UNSUPPORTED = (
     "SB3VecEnv does not render (render_mode is None): the batched kernel keeps no frames. "
     "Record videos on a single env: gymnasium.wrappers.RecordVideo(gymnasium.make("
-    "'shared_env/SharedControl-v0', render_mode='rgb_array'), ...), or SB3's VecVideoRecorder "
+    "'shared_env/SharedControl-v1', render_mode='rgb_array'), ...), or SB3's VecVideoRecorder "
     "over DummyVecEnv([lambda: gymnasium.make(..., render_mode='rgb_array')])"
 )
 

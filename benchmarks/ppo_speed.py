@@ -1,4 +1,4 @@
-"""How much of SB3 PPO's learn time is env stepping, on SharedControl-v0 and on Pendulum-v1.
+"""How much of SB3 PPO's learn time is env stepping, on SharedControl-v1 and on Pendulum-v1.
 
 In one run, for each env: PPO ([64, 64] MLP, torch threads 1 unless --threads, numba threads
 1) learns for --steps environment steps with N parallel envs while the time spent inside the

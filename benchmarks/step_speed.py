@@ -1,4 +1,4 @@
-"""Env-steps per second of SharedControl-v0 beside CartPole, measured in the same run.
+"""Env-steps per second of SharedControl-v1 beside CartPole, measured in the same run.
 
     python benchmarks/step_speed.py                 # filters harmonic, none, cbf; N = 1 .. 8192
     python benchmarks/step_speed.py --quick         # shorter windows, one repeat
@@ -294,7 +294,7 @@ def main(argv: list[str] | None = None) -> None:
 
     cores = usable_cores()
     print(
-        f"SharedControl-v0 ({args.scenario}) from {os.path.dirname(shared_env.__file__)}, "
+        f"SharedControl-v1 ({args.scenario}) from {os.path.dirname(shared_env.__file__)}, "
         f"{len(cores)} usable cores, envpool {'found' if envpool_maker() else 'not installed'}"
     )
     out: dict = {"cores": len(cores)}

@@ -1,14 +1,14 @@
 # PPO settings of the project's operators for rl-zoo3 (the values of agents.training.TrainSpec,
 # the ones `shared-env train` uses):
 #
-#   python -m rl_zoo3.train --algo ppo --env shared_env/SharedControl-v0 \
+#   python -m rl_zoo3.train --algo ppo --env shared_env/SharedControl-v1 \
 #       --gym-packages shared_env --num-threads 1 -conf hyperparams/ppo.yml
 #
 # --num-threads 1: torch on one thread is several times faster than its default on small MLPs.
 # The default (cooperative-like) env: harmonic filter, operator reward. Other kinds set
 # env_kwargs (a YAML mapping), e.g. filter: none (cooperative) or reward: adversary
 # (adversary).
-shared_env/SharedControl-v0:
+shared_env/SharedControl-v1:
   n_envs: 16
   n_timesteps: !!float 3e5
   policy: "MlpPolicy"

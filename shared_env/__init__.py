@@ -1,6 +1,6 @@
 """shared_env: a Gymnasium environment for shared-autonomy research on mobile robots.
 
-``import shared_env`` registers ``shared_env/SharedControl-v0`` (single env, and a vector entry
+``import shared_env`` registers ``shared_env/SharedControl-v1`` (single env, and a vector entry
 point for ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``).
 """
 
@@ -17,7 +17,7 @@ from shared_env.vector import SharedControlVectorEnv
 
 __version__ = "0.1.0"
 
-ENV_ID = "shared_env/SharedControl-v0"
+ENV_ID = "shared_env/SharedControl-v1"
 
 if ENV_ID not in registry:
     register(

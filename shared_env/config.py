@@ -1,4 +1,4 @@
-"""Typed, validated configuration of SharedControl-v0.
+"""Typed, validated configuration of SharedControl-v1.
 
 A configuration is plain data: frozen dataclasses that can be built from a nested mapping, saved
 as JSON/TOML/YAML, hashed and printed. Overrides are given as a nested mapping
@@ -274,7 +274,7 @@ _GROUP_TYPES: dict[str, type] = {
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """The whole configuration of SharedControl-v0.
+    """The whole configuration of SharedControl-v1.
 
     Attributes:
         dt: control period (s); the filter's output is held over it.

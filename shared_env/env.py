@@ -1,4 +1,4 @@
-"""SharedControl-v0: a unicycle steered by an operator through an always-on safety filter."""
+"""SharedControl-v1: a unicycle steered by an operator through an always-on safety filter."""
 
 from __future__ import annotations
 
@@ -112,7 +112,7 @@ class SharedControlEnv(gym.Env):
     import gymnasium as gym
     import shared_env
 
-    env = gym.make("shared_env/SharedControl-v0", scenario="paper-room", filter="harmonic",
+    env = gym.make("shared_env/SharedControl-v1", scenario="paper-room", filter="harmonic",
                    config={"k_a1": 0.7, "robot": {"omega_max": 1.5}}, render_mode=None)
     ```
 
@@ -132,7 +132,10 @@ class SharedControlEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial version.
+    * v1: the harmonic filter's singular-line offset (replacing the fixed turn) and its
+      discrete-time step guard; out of bounds checked along the arc; new info keys. The
+      trajectories of v0 are not reproduced; ``gymnasium.make`` of v0 says so.
+    * v0: initial version (shared_env 0.1.0).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
@@ -151,7 +154,7 @@ class SharedControlEnv(gym.Env):
                 f"render_mode={render_mode!r} is invalid: choose from "
                 f"{self.metadata['render_modes']}"
             )
-        parts = assemble(scenario, filter, config, reward, "SharedControl-v0", max_episode_steps)
+        parts = assemble(scenario, filter, config, reward, "SharedControl-v1", max_episode_steps)
         self.config = parts.config
         self.reward_fn = parts.reward_fn
         self.scenario = parts.scenario
@@ -197,10 +200,10 @@ class SharedControlEnv(gym.Env):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self.episode is None:
-            raise RuntimeError("SharedControl-v0: call reset() before step()")
+            raise RuntimeError("SharedControl-v1: call reset() before step()")
         if self._ended and not self._warned_after_end:
             self._warned_after_end = True
-            gym.logger.warn("SharedControl-v0: step() after the episode ended; call reset() first")
+            gym.logger.warn("SharedControl-v1: step() after the episode ended; call reset() first")
         self.state.step_one(0, validate_action(action))
         out = self.state.outputs[0]
         info = self.state.info(0)
@@ -220,10 +223,10 @@ class SharedControlEnv(gym.Env):
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
-            gym.logger.warn("SharedControl-v0: render() called with render_mode=None")
+            gym.logger.warn("SharedControl-v1: render() called with render_mode=None")
             return None
         if self.episode is None:
-            raise RuntimeError("SharedControl-v0: call reset() before render()")
+            raise RuntimeError("SharedControl-v1: call reset() before render()")
         return self._ensure_renderer().render(self)
 
     def _ensure_renderer(self) -> Any:

@@ -1,4 +1,4 @@
-"""The batched SharedControl-v0: N environments stepped by one compiled kernel call."""
+"""The batched SharedControl-v1: N environments stepped by one compiled kernel call."""
 
 from __future__ import annotations
 

@@ -57,3 +57,16 @@ def test_out_of_range_action_is_clipped():
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.array([5.0], dtype=np.float32))
     assert info["u_h"] == pytest.approx(env.config.U_h)
+
+
+def test_the_former_env_id_points_to_the_current_one():
+    """v0's trajectories are not reproduced (the singular-line treatment and the step guard
+    changed them), so gymnasium refuses v0 and names v1."""
+    import gymnasium as gym
+    import pytest
+
+    import shared_env
+
+    assert shared_env.ENV_ID == "shared_env/SharedControl-v1"
+    with pytest.raises(gym.error.DeprecatedEnv, match="SharedControl-v1"):
+        gym.make("shared_env/SharedControl-v0")

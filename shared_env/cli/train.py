@@ -1,4 +1,4 @@
-"""Train a PPO surrogate operator on SharedControl-v0 with stable-baselines3.
+"""Train a PPO surrogate operator on SharedControl-v1 with stable-baselines3.
 
 Kinds:
   cooperative    filter OFF, reach the operator's own target (a competent surrogate that never

@@ -534,7 +534,7 @@ class ObservationSpec:
         size = np.shape(obs)[-1]
         k, rest = divmod(size - OBS_HEAD - OBS_TAIL, OBS_PER_OBSTACLE)
         if k < 0 or rest:
-            raise ValueError(f"observation length {size} is invalid for SharedControl-v0")
+            raise ValueError(f"observation length {size} is invalid for SharedControl-v1")
         return cls(k)
 
     def obstacle(self, k: int) -> int:

@@ -1,4 +1,4 @@
-"""pygame drawing of SharedControl-v0: a window (``"human"``) or offscreen frames (``"rgb_array"``).
+"""pygame drawing of SharedControl-v1: a window (``"human"``) or offscreen frames (``"rgb_array"``).
 
 pygame is imported when a :class:`Renderer` is created, never at package import. A frame is
 ``FRAME_HEIGHT x FRAME_WIDTH`` pixels: the map on the left, a status panel on the right. The map
@@ -106,7 +106,7 @@ class Renderer:
         if self.render_mode == "human":
             pygame.display.init()
             self.window = pygame.display.set_mode((FRAME_WIDTH, FRAME_HEIGHT))
-            pygame.display.set_caption("SharedControl-v0")
+            pygame.display.set_caption("SharedControl-v1")
             self.clock = pygame.time.Clock()
 
     # --- bookkeeping ------------------------------------------------------------------------
