@@ -16,7 +16,6 @@ import pandas as pd
 import pytest
 
 from agents import Delayed, GoalSeeking
-from scripts.benchmark import build_sweep, operator_factory, parse_args
 from shared_env.analysis.benchmark import (
     DELAYED_ADVERSARY,
     PRESETS,
@@ -44,6 +43,7 @@ from shared_env.analysis.report import (
     wilson_interval,
 )
 from shared_env.analysis.rollout import run_episode
+from shared_env.cli.benchmark import build_sweep, operator_factory, parse_args
 from shared_env.config import EnvConfig
 from shared_env.env import SharedControlEnv
 from shared_env.model.theory import minimum_k_a1

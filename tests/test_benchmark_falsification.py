@@ -10,8 +10,6 @@ import pandas as pd
 import pytest
 
 import shared_env
-from scripts.benchmark import main as benchmark_main
-from scripts.benchmark import operator_factory
 from shared_env.analysis.benchmark import Sweep, run_sweep
 from shared_env.analysis.benchmark_falsification import (
     attach,
@@ -19,6 +17,8 @@ from shared_env.analysis.benchmark_falsification import (
     falsification_configs,
 )
 from shared_env.analysis.falsify import FAMILIES, START_KINDS
+from shared_env.cli.benchmark import main as benchmark_main
+from shared_env.cli.benchmark import operator_factory
 
 #: The smallest budget that gives every (family, start kind) search one candidate.
 TINY_BUDGET = len(FAMILIES) * len(START_KINDS)
