@@ -129,20 +129,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def parse_names(text: str, flag: str) -> list[str]:
-    """Comma-separated filter names, each one of :func:`shared_env.list_filters`."""
-    from shared_env.filters import list_filters
-
-    known = list_filters()
-    names = [part.strip() for part in text.split(",") if part.strip()]
-    for name in names:
-        if name not in known:
-            raise SystemExit(f"{flag}={text!r} is invalid: {name!r} is not one of {known}")
-    if not names:
-        raise SystemExit(f"{flag}={text!r} is invalid: name at least one of {known}")
-    return names
-
-
 def parse_weights(text: str) -> list[float]:
     """Comma-separated naturalness weights, each finite and >= 0."""
     try:
@@ -156,7 +142,10 @@ def parse_weights(text: str) -> list[float]:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    against = parse_names(args.against, "--against")
+    from shared_env.cli.falsify import parse_list
+    from shared_env.filters import list_filters
+
+    against = parse_list(args.against, list_filters(), "--against")
     if args.kind != "adversary" and (args.against != "harmonic" or args.sweep):
         raise SystemExit(f"--against and --sweep are for kind 'adversary', not {args.kind!r}")
     if len(against) > 1 and not args.sweep:
