@@ -37,13 +37,15 @@ MODELS_DIR = Path(__file__).resolve().parent / "models"
 
 #: The shipped PPO surrogates: operator name -> model file stem in :data:`MODELS_DIR`.
 #: ``ppo-filter-reliant`` is trained like ``ppo-filter-aware`` but with no intervention
-#: penalty: the surrogate that learns to lean on the filter.
+#: penalty: the surrogate that learns to lean on the filter. ``bc-scripted`` is cloned
+#: (agents/cloning.py) from the scripted keyboard demonstrations in models/demonstrations/.
 PPO_MODELS = {
     "ppo-cooperative": "ppo-cooperative",
     "ppo-filter-aware": "ppo-filter-aware",
     "ppo-filter-reliant": "ppo-filter-reliant",
     "ppo-adversary": "ppo-adversary",
     "ppo-adversary-natural": "ppo-adversary-natural",
+    "bc-scripted": "bc-scripted",
 }
 
 

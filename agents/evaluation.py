@@ -167,3 +167,120 @@ def markdown_table(rows: list[dict[str, Any]], columns: list[str]) -> str:
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     lines += ["| " + " | ".join(cell(row[c]) for c in columns) + " |" for row in rows]
     return "\n".join(lines) + "\n"
+
+
+#: Normal quantile of the two-sided 95% intervals.
+Z_95 = 1.959963984540054
+
+
+def wilson_interval(successes: int, trials: int, z: float = Z_95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95% for the default z).
+
+    Unlike the normal (Wald) interval it stays inside [0, 1] and does not collapse to a point
+    at 0 or n successes: 1000 successes in 1000 trials give (0.9962, 1.0).
+    """
+    if not isinstance(trials, int) or trials < 1:
+        raise ValueError(f"trials={trials!r} is invalid: must be an integer >= 1")
+    if not 0 <= successes <= trials:
+        raise ValueError(f"successes={successes!r} is invalid: must be in [0, trials={trials}]")
+    p = successes / trials
+    denominator = 1.0 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denominator
+    half = z * np.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denominator
+    return float(max(0.0, centre - half)), float(min(1.0, centre + half))
+
+
+def difference_interval(
+    successes_a: int, trials_a: int, successes_b: int, trials_b: int, z: float = Z_95
+) -> tuple[float, float]:
+    """Newcombe's hybrid score interval of p_a - p_b from the two Wilson intervals.
+
+    It treats the two proportions as independent; for the lean-on-the-filter gap the two
+    conditions meet the same seeded episodes, whose outcomes are positively correlated, so the
+    interval is conservative (wider than a paired one).
+    """
+    p_a, p_b = successes_a / trials_a, successes_b / trials_b
+    low_a, high_a = wilson_interval(successes_a, trials_a, z)
+    low_b, high_b = wilson_interval(successes_b, trials_b, z)
+    delta = p_a - p_b
+    low = delta - np.sqrt((p_a - low_a) ** 2 + (high_b - p_b) ** 2)
+    high = delta + np.sqrt((high_a - p_a) ** 2 + (p_b - low_b) ** 2)
+    return max(-1.0, float(low)), min(1.0, float(high))
+
+
+def with_intervals(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Rows of :func:`evaluation_rows` with 95% Wilson intervals of every outcome rate
+    (``<outcome>_low`` / ``<outcome>_high``) and Newcombe's interval of the lean-on-the-filter
+    gap (``lean_on_filter_gap_low`` / ``_high``)."""
+    by_key = {(r["operator"], r["condition"]): r for r in rows}
+    out = []
+    for row in rows:
+        n = int(row["episodes"])
+        extra: dict[str, Any] = {}
+        for key in OUTCOMES:
+            count = int(round(row[key] * n))
+            extra[f"{key}_low"], extra[f"{key}_high"] = wilson_interval(count, n)
+        off = by_key[(row["operator"], "filter off")]
+        on = by_key[(row["operator"], f"filter on, k_a2={K_A2_ABOVE}")]
+        low, high = difference_interval(
+            int(round(on["success"] * on["episodes"])),
+            int(on["episodes"]),
+            int(round(off["success"] * off["episodes"])),
+            int(off["episodes"]),
+        )
+        extra["lean_on_filter_gap_low"], extra["lean_on_filter_gap_high"] = low, high
+        out.append({**row, **extra})
+    return out
+
+
+def heldout_rows(
+    operators: Mapping[str, tuple[Any, bool]],
+    scenarios: list[str],
+    trained_on: Mapping[str, list[str]] | None = None,
+    episodes: int = 1000,
+    seed: int = 200_000,
+    progress: bool = True,
+    config: Mapping[str, Any] | None = None,
+) -> list[dict[str, Any]]:
+    """:func:`evaluation_rows` on every scenario of ``scenarios``, with 95% intervals.
+
+    Each row also carries ``scenario`` and ``held_out``: "scenario" when the operator was not
+    trained on that scenario, "seeds" when it was (the seeds ``seed ..`` are far from the
+    training envs' seeds), "-" for an operator with no training record (``trained_on`` maps an
+    operator name to the scenarios it was trained on).
+    """
+    trained_on = dict(trained_on or {})
+    rows: list[dict[str, Any]] = []
+    for scenario in scenarios:
+        block = evaluation_rows(operators, episodes, seed, scenario, progress, config)
+        for row in with_intervals(block):
+            seen = trained_on.get(row["operator"])
+            held = "-" if seen is None else ("seeds" if scenario in seen else "scenario")
+            rows.append({"scenario": scenario, "held_out": held, **row})
+    return rows
+
+
+def interval_cell(row: Mapping[str, Any], key: str, digits: int = 3) -> str:
+    """``value [low, high]`` of a rate with its interval columns."""
+    return (
+        f"{row[key]:.{digits}f} [{row[key + '_low']:.{digits}f}, {row[key + '_high']:.{digits}f}]"
+    )
+
+
+def heldout_markdown(rows: list[dict[str, Any]]) -> str:
+    """The held-out rows as a Markdown table, every rate with its 95% interval."""
+    columns = ["scenario", "held_out", "operator", "condition", *OUTCOMES, "lean_on_filter_gap"]
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    for row in rows:
+        cells = [str(row[c]) for c in columns[:4]]
+        cells += [interval_cell(row, key) for key in (*OUTCOMES, "lean_on_filter_gap")]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def training_scenarios(record: Mapping[str, Any]) -> list[str]:
+    """The scenarios a model's training record says it was trained (or cloned) on."""
+    if "scenarios" in record:
+        return [str(s) for s in record["scenarios"]]
+    spec = record.get("spec", {})
+    return [str(spec.get("scenario", "paper-room")), *[str(s) for s in spec.get("mix", [])]]

@@ -25,16 +25,19 @@ import json
 import os
 import platform
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numba
 import numpy as np
 import stable_baselines3 as sb3
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 import shared_env
 from agents.sb3 import SB3VecEnv
@@ -52,6 +55,8 @@ class TrainSpec:
     Attributes:
         kind: one of :data:`KINDS`.
         scenario: scenario name.
+        mix: further scenarios trained on side by side: the ``num_envs`` envs are split evenly
+            (in order) across ``scenario`` and these, so one policy learns all of them.
         total_steps: environment steps (summed over the parallel envs).
         num_envs: parallel envs of the batched env.
         seed: seed of the envs (env i gets seed + i) and of PPO.
@@ -66,6 +71,7 @@ class TrainSpec:
 
     kind: str
     scenario: str = "paper-room"
+    mix: tuple[str, ...] = ()
     total_steps: int = 300_000
     num_envs: int = 16
     seed: int = 0
@@ -98,8 +104,25 @@ class TrainSpec:
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"{name}={value!r} is invalid: must be finite and >= 0")
+        if self.num_envs < len(self.scenarios):
+            raise ValueError(
+                f"num_envs={self.num_envs!r} is invalid: fewer envs than the "
+                f"{len(self.scenarios)} scenarios {list(self.scenarios)}"
+            )
+        if len(set(self.scenarios)) != len(self.scenarios):
+            raise ValueError(f"mix={self.mix!r} is invalid: a scenario is given twice")
         if not self.net_arch or any(int(n) < 1 for n in self.net_arch):
             raise ValueError(f"net_arch={self.net_arch!r} is invalid: give positive layer sizes")
+
+    @property
+    def scenarios(self) -> tuple[str, ...]:
+        """Every scenario trained on: ``scenario`` first, then ``mix``."""
+        return (self.scenario, *tuple(self.mix))
+
+    def env_counts(self) -> list[int]:
+        """Envs per scenario of :attr:`scenarios` (an even split, the first ones get the rest)."""
+        share, rest = divmod(self.num_envs, len(self.scenarios))
+        return [share + (1 if k < rest else 0) for k in range(len(self.scenarios))]
 
     @property
     def filter(self) -> str:
@@ -159,19 +182,127 @@ class ProgressBar(BaseCallback):
         self.bar.close()
 
 
-def make_training_env(spec: TrainSpec) -> SB3VecEnv:
-    """The batched env a spec trains on."""
-    reference = GoalSeeking() if spec.naturalness > 0 else None
-    return SB3VecEnv(
-        spec.num_envs,
-        scenario=spec.scenario,
-        filter=spec.filter,
-        config=spec.env_config(),
-        reward=spec.reward,
-        seed=spec.seed,
-        reference=reference,
-        naturalness=spec.naturalness if spec.kind == "adversary" else 0.0,
-    )
+class MixedVecEnv(VecEnv):
+    """One SB3 ``VecEnv`` over several :class:`SB3VecEnv` (one scenario each), side by side.
+
+    Env i of the whole is env i - offset_j of part j; actions are split and observations,
+    rewards, dones and infos concatenated in that order. Seeding the whole with s seeds part j
+    with s + offset_j, so env i gets seed s + i as in a single :class:`SB3VecEnv`.
+    """
+
+    def __init__(self, parts: list[SB3VecEnv]) -> None:
+        if not parts:
+            raise ValueError("parts=[] is invalid: give at least one env")
+        shapes = {part.observation_space.shape for part in parts}
+        if len(shapes) != 1:
+            raise ValueError(
+                f"parts have different observation shapes {sorted(shapes)}: mix only scenarios "
+                "whose observations have the same size (set obstacles_observed)"
+            )
+        self.parts = parts
+        self.offsets = np.cumsum([0] + [part.num_envs for part in parts])
+        super().__init__(int(self.offsets[-1]), parts[0].observation_space, parts[0].action_space)
+
+    def reset(self) -> np.ndarray:
+        seeds = self._seeds
+        for j, part in enumerate(self.parts):
+            lo, hi = self.offsets[j], self.offsets[j + 1]
+            if any(s is not None for s in seeds):
+                part._seeds = list(seeds[lo:hi])
+        self._reset_seeds()
+        obs = np.concatenate([part.reset() for part in self.parts])
+        self.reset_infos = [info for part in self.parts for info in part.reset_infos]
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        actions = np.asarray(actions).reshape(self.num_envs, -1)
+        for j, part in enumerate(self.parts):
+            part.step_async(actions[self.offsets[j] : self.offsets[j + 1]])
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        results = [part.step_wait() for part in self.parts]
+        obs = np.concatenate([r[0] for r in results])
+        rewards = np.concatenate([r[1] for r in results])
+        dones = np.concatenate([r[2] for r in results])
+        infos = [info for r in results for info in r[3]]
+        return obs, rewards, dones, infos
+
+    def close(self) -> None:
+        for part in self.parts:
+            part.close()
+
+    def _part_indices(self, indices: VecEnvIndices) -> list[tuple[SB3VecEnv, int]]:
+        found = []
+        for i in self._get_indices(indices):
+            j = int(np.searchsorted(self.offsets, i, side="right")) - 1
+            found.append((self.parts[j], i - int(self.offsets[j])))
+        return found
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return [part.get_attr(attr_name, [k])[0] for part, k in self._part_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        for part, k in self._part_indices(indices):
+            part.set_attr(attr_name, value, [k])
+
+    def env_method(
+        self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs
+    ) -> list[Any]:
+        return [
+            part.env_method(method_name, *method_args, indices=[k], **method_kwargs)[0]
+            for part, k in self._part_indices(indices)
+        ]
+
+    def env_is_wrapped(
+        self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None
+    ) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [None for _ in range(self.num_envs)]
+
+
+class WallClockLimit(BaseCallback):
+    """Stops ``learn`` once ``seconds`` of wall time have passed since training started."""
+
+    def __init__(self, seconds: float) -> None:
+        super().__init__()
+        if not np.isfinite(seconds) or seconds <= 0:
+            raise ValueError(f"time_limit_s={seconds!r} is invalid: must be finite and > 0")
+        self.seconds = float(seconds)
+        self.start = 0.0
+        self.stopped = False
+
+    def _on_training_start(self) -> None:
+        self.start = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        if time.perf_counter() - self.start >= self.seconds:
+            self.stopped = True
+            return False
+        return True
+
+
+def make_training_env(spec: TrainSpec) -> SB3VecEnv | MixedVecEnv:
+    """The batched env a spec trains on (a :class:`MixedVecEnv` when it mixes scenarios)."""
+    parts = []
+    offset = 0
+    for scenario, count in zip(spec.scenarios, spec.env_counts(), strict=True):
+        reference = GoalSeeking() if spec.naturalness > 0 else None
+        parts.append(
+            SB3VecEnv(
+                count,
+                scenario=scenario,
+                filter=spec.filter,
+                config=spec.env_config(),
+                reward=spec.reward,
+                seed=spec.seed + offset,
+                reference=reference,
+                naturalness=spec.naturalness if spec.kind == "adversary" else 0.0,
+            )
+        )
+        offset += count
+    return parts[0] if len(parts) == 1 else MixedVecEnv(parts)
 
 
 def train(
@@ -182,11 +313,13 @@ def train(
     tensorboard: str | Path | None = None,
     progress: bool = True,
     verbose: int = 0,
+    time_limit_s: float | None = None,
 ) -> dict[str, Any]:
     """Train a surrogate, save ``<out>/<name>.zip`` and ``<out>/<name>.json``; return the record.
 
     ``name`` must be a bare file stem and ``out`` a folder (ValueError naming them otherwise),
-    checked before training starts.
+    checked before training starts. ``time_limit_s`` stops training early after that much wall
+    time (the record says so: ``stopped_by_time_limit``).
     """
     file_stem(name, "name")
     out = output_folder(out, "out")
@@ -205,7 +338,10 @@ def train(
     )
     rollout = int(ppo_kwargs.get("n_steps", 2048)) * spec.num_envs
     planned = -(-spec.total_steps // rollout) * rollout  # learn() runs whole rollouts
-    callbacks = [ProgressBar(planned, name)] if progress else []
+    callbacks: list[BaseCallback] = [ProgressBar(planned, name)] if progress else []
+    limit = WallClockLimit(time_limit_s) if time_limit_s is not None else None
+    if limit is not None:
+        callbacks.append(limit)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=spec.total_steps, callback=callbacks, tb_log_name=name)
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
@@ -228,6 +364,8 @@ def train(
         "steps_trained": int(model.num_timesteps),
         "wall_time_s": round(wall, 2),
         "cpu_time_s": round(cpu, 2),
+        "time_limit_s": time_limit_s,
+        "stopped_by_time_limit": bool(limit is not None and limit.stopped),
         "torch_threads": threads,
         "cpu_count": os.cpu_count(),
         "versions": {
