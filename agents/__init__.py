@@ -17,6 +17,7 @@ from typing import Any
 
 from agents.adversaries import BangBang, Mirror, PersistentTurn, RandomOperator, TowardObstacle
 from agents.base import BaseOperator, Operator, StatefulOperator, Wrapper
+from agents.cloning import KeyedOperator
 from agents.corruptions import (
     Attention,
     Delayed,
@@ -125,6 +126,7 @@ OPERATORS: dict[str, Callable[..., Any]] = {
     # Input devices
     "joystick": _wrapping(JoystickShaping),
     "keyboard-ramp": KeyboardRamp,
+    "keyed": _wrapping(KeyedOperator),
     # Corruptions (wrappers; ``inner`` defaults to goal-seeking)
     "noisy": _wrapping(Noisy),
     "laggy": _wrapping(Laggy),
@@ -272,6 +274,7 @@ def make_operator(
 __all__ = [
     "KeySchedule",
     "KeyboardRamp",
+    "KeyedOperator",
     "ENV_SETTINGS",
     "MODELS_DIR",
     "OPERATORS",

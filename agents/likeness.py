@@ -260,3 +260,40 @@ def likeness_figure(table: list[dict[str, Any]], path: Any) -> Any:
     fig.savefig(buffer, format="png", dpi=110)
     plt.close(fig)
     return atomic_write_bytes(path, buffer.getvalue())
+
+
+def calibrate_naturalness(
+    weights: list[float], rows: list[Mapping[str, Any]], reference: Mapping[str, Any]
+) -> dict[str, Any]:
+    """The naturalness weight at which an adversary's inputs look like ``reference``'s.
+
+    ``rows[k]`` are the likeness measures of the adversary trained with naturalness
+    ``weights[k]``. For bandwidth and jerk (in logs) the mismatch
+    ``|log(x_k / x_ref)|`` is summed per weight; the weight returned is where the sum is least,
+    refined by linear interpolation of the signed bandwidth-plus-jerk mismatch between the two
+    neighbouring weights whose signs differ (then the reference is bracketed). When it is not
+    bracketed, ``bracketed`` is False and the nearest weight is returned: train adversaries at
+    larger (or smaller) weights to bracket it.
+    """
+    if len(weights) != len(rows) or not rows:
+        raise ValueError("weights and rows must pair up and be non-empty")
+    order = np.argsort(weights)
+    w = np.asarray(weights, dtype=float)[order]
+    signed, absolute = [], []
+    for k in order:
+        parts = [
+            np.log(max(float(rows[k][key]), 1e-9) / max(float(reference[key]), 1e-9))
+            for key in ("bandwidth_hz", "jerk_rms")
+        ]
+        signed.append(float(sum(parts)))
+        absolute.append(float(sum(abs(p) for p in parts)))
+    best = int(np.argmin(absolute))
+    result = {"weight": float(w[best]), "bracketed": False, "mismatch": absolute[best]}
+    for k in range(len(w) - 1):
+        if signed[k] == 0 or signed[k] * signed[k + 1] < 0:
+            a, b = signed[k], signed[k + 1]
+            fraction = 0.0 if a == b else a / (a - b)
+            result.update(weight=float(w[k] + fraction * (w[k + 1] - w[k])), bracketed=True)
+            break
+    result["signed_mismatch"] = dict(zip(map(float, w), signed, strict=True))
+    return result

@@ -40,7 +40,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 import shared_env
-from agents.sb3 import SB3VecEnv
+from agents.sb3 import SB3VecEnv, load_sb3_model
 from agents.scripted import GoalSeeking
 from shared_env.analysis.io import write_json
 from shared_env.analysis.paths import file_stem, output_folder
@@ -314,12 +314,14 @@ def train(
     progress: bool = True,
     verbose: int = 0,
     time_limit_s: float | None = None,
+    init: str | Path | None = None,
 ) -> dict[str, Any]:
     """Train a surrogate, save ``<out>/<name>.zip`` and ``<out>/<name>.json``; return the record.
 
     ``name`` must be a bare file stem and ``out`` a folder (ValueError naming them otherwise),
     checked before training starts. ``time_limit_s`` stops training early after that much wall
-    time (the record says so: ``stopped_by_time_limit``).
+    time (the record says so: ``stopped_by_time_limit``). ``init`` continues training from the
+    weights of a saved PPO model (same observation size) instead of a fresh policy.
     """
     file_stem(name, "name")
     out = output_folder(out, "out")
@@ -342,6 +344,9 @@ def train(
     limit = WallClockLimit(time_limit_s) if time_limit_s is not None else None
     if limit is not None:
         callbacks.append(limit)
+    if init is not None:
+        start = load_sb3_model(init)
+        model.policy.load_state_dict(start.policy.state_dict())
     wall0, cpu0 = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=spec.total_steps, callback=callbacks, tb_log_name=name)
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
@@ -365,6 +370,7 @@ def train(
         "wall_time_s": round(wall, 2),
         "cpu_time_s": round(cpu, 2),
         "time_limit_s": time_limit_s,
+        "init": None if init is None else str(init),
         "stopped_by_time_limit": bool(limit is not None and limit.stopped),
         "torch_threads": threads,
         "cpu_count": os.cpu_count(),

@@ -83,6 +83,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="stop training after this many seconds of wall time",
     )
     parser.add_argument(
+        "--init", default=None, help="continue from the weights of this PPO model (.zip)"
+    )
+    parser.add_argument(
         "--net-arch", type=int, nargs="+", default=None, help="hidden layer sizes (default 64 64)"
     )
     parser.add_argument("--steps", type=int, default=300_000, help="environment steps in total")
@@ -196,6 +199,7 @@ def main(argv: list[str] | None = None) -> int:
         tensorboard=args.tensorboard,
         progress=not args.no_progress,
         time_limit_s=args.time_limit,
+        init=args.init,
     )
     record["command"] = command
     path = save_record(record, args.out)

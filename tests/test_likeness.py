@@ -78,3 +78,18 @@ def test_closest_ranks_by_distance():
     near = {"operator": "near", **ref, "latency_s": 0.5}
     far = {"operator": "far", **ref, "jerk_rms": 1000.0}
     assert [name for name, _ in closest([far, near], ref)] == ["near", "far"]
+
+
+def test_calibrate_naturalness_interpolates_a_bracketed_match():
+    from agents.likeness import calibrate_naturalness
+
+    reference = {"bandwidth_hz": 0.5, "jerk_rms": 10.0}
+    rows = [
+        {"bandwidth_hz": 2.0, "jerk_rms": 40.0},  # w = 0: far rougher
+        {"bandwidth_hz": 0.25, "jerk_rms": 5.0},  # w = 2: smoother
+    ]
+    result = calibrate_naturalness([0.0, 2.0], rows, reference)
+    assert result["bracketed"] is True
+    assert result["weight"] == pytest.approx(2 * 2 / 3)  # signed mismatch 2.77 and -1.39
+    unbracketed = calibrate_naturalness([0.0, 0.5], [rows[0], rows[0]], reference)
+    assert unbracketed["bracketed"] is False and unbracketed["weight"] in (0.0, 0.5)
