@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import inspect
 import json
+import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -37,17 +38,41 @@ from shared_env.config import EnvConfig
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 
 #: The shipped PPO surrogates: operator name -> model file stem in :data:`MODELS_DIR`.
-#: ``ppo-filter-reliant`` is trained like ``ppo-filter-aware`` but with no intervention
-#: penalty: the surrogate that learns to lean on the filter. ``bc-scripted`` is cloned
-#: (agents/cloning.py) from the scripted keyboard demonstrations in models/demonstrations/.
+#: ``ppo-intervention-penalty`` is trained behind the harmonic filter with the intervention
+#: penalty, ``ppo-no-intervention-penalty`` the same without it; on held-out seeds both lean on
+#: the filter alike (gap 0.27 vs 0.24, overlapping 95% intervals), so they are named by how they
+#: were trained (their former names, see :data:`DEPRECATED_NAMES`, claimed a difference).
+#: ``bc-scripted`` is cloned (agents/cloning.py) from the scripted keyboard demonstrations
+#: in models/demonstrations/.
 PPO_MODELS = {
     "ppo-cooperative": "ppo-cooperative",
-    "ppo-filter-aware": "ppo-filter-aware",
-    "ppo-filter-reliant": "ppo-filter-reliant",
+    "ppo-intervention-penalty": "ppo-intervention-penalty",
+    "ppo-no-intervention-penalty": "ppo-no-intervention-penalty",
     "ppo-adversary": "ppo-adversary",
     "ppo-adversary-natural": "ppo-adversary-natural",
     "bc-scripted": "bc-scripted",
 }
+
+
+#: Former operator names -> the name that replaces them (building one warns).
+DEPRECATED_NAMES = {
+    "ppo-filter-aware": "ppo-intervention-penalty",
+    "ppo-filter-reliant": "ppo-no-intervention-penalty",
+}
+
+
+def _deprecated(old: str, new: str) -> Callable[..., BaseOperator]:
+    def factory(**kwargs: Any) -> BaseOperator:
+        warnings.warn(
+            f"operator {old!r} is deprecated: it is {new!r} (the measured lean-on-the-filter "
+            "gaps did not support the old name)",
+            FutureWarning,
+            stacklevel=3,
+        )
+        return _ppo(PPO_MODELS[new])(**kwargs)
+
+    factory.__doc__ = f"Deprecated name of {new!r} (warns)."
+    return factory
 
 
 def shipped_model_sha256(stem: str) -> str:
@@ -142,6 +167,7 @@ OPERATORS: dict[str, Callable[..., Any]] = {
     "random": RandomOperator,
     # PPO surrogates (need the ``rl`` extra)
     **{name: _ppo(stem) for name, stem in PPO_MODELS.items()},
+    **{old: _deprecated(old, new) for old, new in DEPRECATED_NAMES.items()},
 }
 
 #: What an operator may take from the env's configuration: keyword -> how it is read. A factory

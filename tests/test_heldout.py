@@ -128,3 +128,15 @@ def test_time_limit_stops_training(tmp_path):
     assert record["stopped_by_time_limit"] is True
     assert record["steps_trained"] < 10**6
     assert (tmp_path / "limited.zip").is_file()
+
+
+def test_deprecated_surrogate_names_warn_and_give_the_renamed_model():
+    from agents import DEPRECATED_NAMES, make_operator
+
+    obs = np.zeros((2, 18))
+    obs[:, 2] = 1.0
+    obs[:, 5] = 2.0
+    for old, new in DEPRECATED_NAMES.items():
+        with pytest.warns(FutureWarning, match=new):
+            legacy = make_operator(old)
+        np.testing.assert_array_equal(legacy.act(obs, None), make_operator(new).act(obs, None))
