@@ -232,7 +232,7 @@ def evaluation_rows(
 
 #: The evaluation table's columns: (key, heading, kind). A "rate" is shown in percent with its
 #: Wilson interval, a "gap" in percentage points with its paired interval, "steps" as a mean
-#: number of steps with its Student-t interval.
+#: number of steps with its Student-t interval, a "number" as it is (floats to 3 decimals).
 TABLE_COLUMNS = (
     ("operator", "operator", "text"),
     ("condition", "condition", "text"),
@@ -250,6 +250,9 @@ def format_cell(row: Mapping[str, Any], key: str, kind: str) -> str:
     """One table cell: the value and, for numbers, its 95% interval ``value [low, high]``."""
     if kind == "text":
         return str(row[key])
+    if kind == "number":
+        value = row[key]
+        return f"{value:.3f}" if isinstance(value, float) else str(value)
     value, low, high = row[key], row.get(f"{key}_low"), row.get(f"{key}_high")
     if kind in ("rate", "gap"):
         scale, digits = 100.0, 1
@@ -280,3 +283,46 @@ TABLE_NOTE = (
     "seeded episodes: a Student-t interval of the paired per-episode differences. Mean steps: "
     "Student-t interval."
 )
+
+
+#: The held-out table's columns: the scenario and whether it (or only its seeds) was held out,
+#: then the evaluation table's.
+HELDOUT_COLUMNS = (
+    ("scenario", "scenario", "text"),
+    ("held_out", "held out", "text"),
+    *TABLE_COLUMNS,
+)
+
+
+def heldout_rows(
+    operators: Mapping[str, tuple[Any, bool]],
+    scenarios: Sequence[str],
+    trained_on: Mapping[str, Sequence[str]] | None = None,
+    episodes: int = 1000,
+    seed: int = 200_000,
+    progress: bool = True,
+    config: Mapping[str, Any] | None = None,
+) -> list[dict[str, Any]]:
+    """:func:`evaluation_rows` on every scenario of ``scenarios`` (95% intervals included).
+
+    Each row also carries ``scenario`` and ``held_out``: "scenario" when the operator was not
+    trained on that scenario, "seeds" when it was (the evaluation seeds ``seed ..`` are far from
+    the training envs' seeds), "-" for an operator with no training record (``trained_on`` maps
+    an operator name to the scenarios it was trained on).
+    """
+    trained_on = dict(trained_on or {})
+    rows: list[dict[str, Any]] = []
+    for scenario in scenarios:
+        for row in evaluation_rows(operators, episodes, seed, scenario, progress, config):
+            seen = trained_on.get(row["operator"])
+            held = "-" if seen is None else ("seeds" if scenario in seen else "scenario")
+            rows.append({"scenario": scenario, "held_out": held, **row})
+    return rows
+
+
+def training_scenarios(record: Mapping[str, Any]) -> list[str]:
+    """The scenarios a model's training record says it was trained (or cloned) on."""
+    if "scenarios" in record:
+        return [str(s) for s in record["scenarios"]]
+    spec = record.get("spec", {})
+    return [str(spec.get("scenario", "paper-room")), *[str(s) for s in spec.get("mix", [])]]

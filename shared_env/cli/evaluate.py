@@ -8,19 +8,38 @@ operator meets the same seeded episodes.
 
 Writes <out>/evaluation.csv, <out>/evaluation.md and <out>/evaluation.json (the settings).
 
+With --heldout SCENARIO ...: the same table on each of those scenarios, on seeds no training
+used; each row says whether the scenario itself was held out (read from the shipped model's
+training record). Writes <out>/heldout.csv, <out>/heldout.md and <out>/heldout.json.
+
+With --likeness: the human-likeness measures of every operator (agents/likeness.py: input
+bandwidth, jerk, reaction latency on entering M_h, time to target) behind the harmonic filter,
+and of the recorded sessions given with --sessions. Writes <out>/likeness.csv, likeness.md,
+likeness.png and likeness.json.
+
     shared-env evaluate --out agents/models
     shared-env evaluate --operators ppo-cooperative goal-seeking --episodes 500
+    shared-env evaluate --heldout paper-room random --episodes 1000 --seed 200000
+    shared-env evaluate --likeness --sessions agents/models/demonstrations/*.json
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
 import shared_env
-from agents import OPERATORS, PPO_MODELS, make_operator
-from agents.evaluation import TABLE_NOTE, evaluation_rows, markdown_table
+from agents import MODELS_DIR, OPERATORS, PPO_MODELS, make_operator
+from agents.evaluation import (
+    HELDOUT_COLUMNS,
+    TABLE_NOTE,
+    evaluation_rows,
+    heldout_rows,
+    markdown_table,
+    training_scenarios,
+)
 from shared_env.analysis.io import atomic_write_text, write_csv, write_json
 from shared_env.analysis.paths import argument_type, output_folder
 from shared_env.cli.common import CommandParser, model_file, operator_name, require, scenario_name
@@ -83,7 +102,127 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="JSON overrides or a .json/.toml/.yaml file, applied in every condition",
     )
     parser.add_argument("--threads", type=int, default=1, help="torch threads for PPO policies")
+    parser.add_argument(
+        "--heldout",
+        nargs="+",
+        default=None,
+        type=scenario_name,
+        metavar="SCENARIO",
+        help="evaluate on each of these scenarios, marking what the models never trained on",
+    )
+    parser.add_argument(
+        "--likeness", action="store_true", help="measure the human-likeness of the inputs"
+    )
+    parser.add_argument(
+        "--sessions", nargs="*", default=[], help="recorded session files (--likeness)"
+    )
     return parser.parse_args(argv)
+
+
+def trained_on(names: list[str]) -> dict[str, list[str]]:
+    """The scenarios each shipped model was trained on, from its training record."""
+    found = {}
+    for name in names:
+        stem = PPO_MODELS.get(name)
+        record = None if stem is None else MODELS_DIR / f"{stem}.json"
+        if record is not None and record.is_file():
+            found[name] = training_scenarios(json.loads(record.read_text()))
+    return found
+
+
+def settings(args: argparse.Namespace, overrides: dict, argv: list[str] | None) -> dict:
+    """What the JSON file beside a table records."""
+    return {
+        "operators": args.operators,
+        "models": args.model,
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "scenario": args.scenario,
+        "heldout": args.heldout,
+        "sessions": args.sessions,
+        "config": overrides,
+        "command": " ".join(
+            ["shared-env", "evaluate", *(argv if argv is not None else sys.argv[1:])]
+        ),
+        "shared_env_version": shared_env.__version__,
+    }
+
+
+def heldout(args: argparse.Namespace, operators: dict, overrides: dict, argv: list[str] | None):
+    """The held-out evaluation: the table over every ``--heldout`` scenario."""
+    rows = heldout_rows(
+        operators,
+        args.heldout,
+        trained_on(list(operators)),
+        args.episodes,
+        args.seed,
+        config=overrides,
+    )
+    table = markdown_table(rows, HELDOUT_COLUMNS)
+    print(table)
+    out = Path(args.out)
+    write_csv(out / "heldout.csv", rows)
+    atomic_write_text(
+        out / "heldout.md",
+        f"# Held-out evaluation\n\n{args.episodes} seeded episodes per row (seeds {args.seed}.."
+        f"{args.seed + args.episodes - 1}). held out: `scenario` = the model never trained on "
+        "that scenario, `seeds` = trained on the scenario but not on these seeds, `-` = no "
+        f"training record (scripted operators). {TABLE_NOTE}\n\n" + table,
+    )
+    write_json(out / "heldout.json", settings(args, overrides, argv))
+    print(f"wrote {out / 'heldout.csv'}, {out / 'heldout.md'} and {out / 'heldout.json'}")
+    return 0
+
+
+def likeness(args: argparse.Namespace, operators: dict, overrides: dict, argv: list[str] | None):
+    """The human-likeness table and figure of the operators and the recorded sessions."""
+    from agents.likeness import (
+        TABLE_COLUMNS,
+        likeness_figure,
+        measures,
+        operator_signals,
+        session_signals,
+    )
+    from shared_env.analysis.session import Session
+
+    config = {**overrides, "guarantees": "ignore"}
+    dt = EnvConfig.from_mapping(config).dt
+    table = []
+    for name, (operator, _) in operators.items():
+        signals = operator_signals(operator, args.episodes, args.seed, args.scenario, config=config)
+        table.append({"operator": name, "source": "simulated", **measures(signals, dt)})
+    by_source: dict[str, list] = {}
+    for path in args.sessions:
+        try:
+            session = Session.load(path)
+        except (OSError, ValueError) as error:
+            raise SystemExit(f"--sessions: {path!r} is invalid: {error}") from error
+        by_source.setdefault(str(session.meta.get("source", "recorded session")), []).append(
+            session
+        )
+    for source, sessions in by_source.items():
+        signals = [session_signals(s.steps) for s in sessions]
+        step_dt = sessions[0].make_config().dt
+        label = "sessions: " + source.split(":")[0]
+        table.append({"operator": label, "source": source, **measures(signals, step_dt)})
+    columns = [(c, c, "text" if c in ("operator", "source") else "number") for c in TABLE_COLUMNS]
+    text = markdown_table(table, columns)
+    print(text)
+    out = Path(args.out)
+    write_csv(out / "likeness.csv", [{c: row[c] for c in TABLE_COLUMNS} for row in table])
+    atomic_write_text(
+        out / "likeness.md",
+        f"# Human-likeness of the operators' inputs\n\n{args.episodes} seeded episodes per "
+        f"operator on {args.scenario} behind the harmonic filter (seeds {args.seed}..), and the "
+        "recorded sessions. bandwidth_hz: frequency below which 90% of the power of u_h lies "
+        "(episode median); jerk_rms: RMS of d^2 u_h/dt^2 (rad/s^3); latency_s: median time from "
+        "entering M_h to the first change of u_h by more than 0.05 rad/s (no_reaction: share of "
+        "entries with none); time_to_target: successful episodes' duration (s).\n\n" + text,
+    )
+    likeness_figure(table, out / "likeness.png")
+    write_json(out / "likeness.json", settings(args, overrides, argv))
+    print(f"wrote {out / 'likeness.csv'}, {out / 'likeness.md'} and {out / 'likeness.png'}")
+    return 0
 
 
 def model_operators(paths: list[str], trust: bool, adversary: bool) -> dict[str, tuple]:
@@ -123,6 +262,10 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         raise SystemExit(str(error)) from error
     args.operators = list(operators)
+    if args.likeness:
+        return likeness(args, operators, overrides, argv)
+    if args.heldout:
+        return heldout(args, operators, overrides, argv)
     rows = evaluation_rows(operators, args.episodes, args.seed, args.scenario, config=overrides)
     table = markdown_table(rows)
     print(table)
@@ -133,21 +276,7 @@ def main(argv: list[str] | None = None) -> int:
         f"# Operator evaluation on {args.scenario}\n\n{args.episodes} seeded episodes per row "
         f"(seeds {args.seed}..{args.seed + args.episodes - 1}). {TABLE_NOTE}\n\n" + table,
     )
-    write_json(
-        out / "evaluation.json",
-        {
-            "operators": args.operators,
-            "models": args.model,
-            "episodes": args.episodes,
-            "seed": args.seed,
-            "scenario": args.scenario,
-            "config": overrides,
-            "command": " ".join(
-                ["shared-env", "evaluate", *(argv if argv is not None else sys.argv[1:])]
-            ),
-            "shared_env_version": shared_env.__version__,
-        },
-    )
+    write_json(out / "evaluation.json", settings(args, overrides, argv))
     print(f"wrote {out / 'evaluation.csv'}, {out / 'evaluation.md'} and {out / 'evaluation.json'}")
     return 0
 

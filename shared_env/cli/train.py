@@ -10,6 +10,15 @@ Kinds:
                  per filter of --against (comma-separated) and draws the natural-versus-
                  adversarial frontier, one figure per filter; --naturalness w > 0 keeps
                  it near a competent (goal-seeking) operator, 0 lets it be purely adversarial
+  bc             behaviour cloning from recorded sessions (--sessions runs/teleop/*.json): the
+                 observations are rebuilt by replaying each session, SB3's MlpPolicy is fitted
+                 to the actions by supervised learning (agents/cloning.py)
+  demonstrations record --episodes sessions of a scripted operator (--operator, default
+                 goal-seeking) pressing arrow keys through the keyboard ramp, for ``bc`` (they
+                 are scripted, not human data)
+
+--mix SCENARIO ... trains one policy on several scenarios side by side (the envs split evenly);
+--init MODEL.zip continues from a saved model; --time-limit S stops after S seconds of wall time.
 
 Writes <out>/<name>.zip (the SB3 model) next to <out>/<name>.json (how it was trained, with
 wall and CPU time). Torch runs on one thread unless --threads says otherwise (one thread was
@@ -17,6 +26,9 @@ several times faster than torch's default on 2 cores for these small MLPs).
 
     shared-env train cooperative --steps 300000 --out agents/models
     shared-env train adversary --naturalness 1.0 --name ppo-adversary-natural
+    shared-env train demonstrations --episodes 16 --out agents/models/demonstrations
+    shared-env train bc --sessions agents/models/demonstrations/*.json --name bc-scripted \
+        --out agents/models
 """
 
 from __future__ import annotations
@@ -26,15 +38,18 @@ import json
 import math
 import shlex
 import sys
+from pathlib import Path
 from typing import Any
 
 from shared_env.analysis.paths import argument_type, config_text, file_stem, output_folder
-from shared_env.cli.common import CommandParser, require, scenario_name
+from shared_env.cli.common import CommandParser, model_file, require, scenario_name
 from shared_env.config import overrides_from_text
 
 #: The surrogate kinds of ``agents.training.KINDS`` (repeated here so that ``--help`` does not
 #: import torch; a test keeps the two equal).
 KINDS = ("cooperative", "filter-aware", "adversary")
+#: Kinds that are not PPO trainings.
+OTHER_KINDS = ("bc", "demonstrations")
 
 
 def ppo_overrides(text: str | None) -> dict[str, Any]:
@@ -59,7 +74,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("kind", choices=KINDS, help="what the surrogate is trained to do")
+    parser.add_argument(
+        "kind", choices=[*KINDS, *OTHER_KINDS], help="what the surrogate is trained to do"
+    )
     parser.add_argument(
         "--name",
         default=None,
@@ -77,6 +94,30 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         default="paper-room",
         type=scenario_name,
         help="training scenario: a name or a scenario file (.toml/.yaml)",
+    )
+    parser.add_argument(
+        "--mix",
+        nargs="+",
+        default=[],
+        type=scenario_name,
+        help="further scenarios trained on side by side (the envs are split evenly)",
+    )
+    parser.add_argument(
+        "--time-limit", type=float, default=None, help="stop after this many seconds of wall time"
+    )
+    parser.add_argument(
+        "--init",
+        default=None,
+        type=model_file,
+        help="continue from the weights of this PPO model (.zip)",
+    )
+    parser.add_argument("--sessions", nargs="+", default=None, help="session files (bc)")
+    parser.add_argument("--epochs", type=int, default=200, help="passes over the data (bc)")
+    parser.add_argument(
+        "--operator", default="goal-seeking", help="scripted operator (demonstrations)"
+    )
+    parser.add_argument(
+        "--filter", default="harmonic", help="filter the demonstrations are recorded behind"
     )
     parser.add_argument("--steps", type=int, default=300_000, help="environment steps in total")
     parser.add_argument("--num-envs", type=int, default=16, help="parallel envs in the batch")
@@ -98,7 +139,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="comma-separated naturalness weights: train one adversary per weight and filter",
     )
     parser.add_argument(
-        "--episodes", type=int, default=400, help="evaluation episodes per model (--sweep)"
+        "--episodes",
+        type=int,
+        default=None,
+        help="evaluation episodes per model (--sweep, default 400); sessions to record "
+        "(demonstrations, default 12)",
     )
     parser.add_argument(
         "--figures",
@@ -140,8 +185,75 @@ def parse_weights(text: str) -> list[float]:
     return weights
 
 
+def record_demos(args: argparse.Namespace, command: str) -> int:
+    """The ``demonstrations`` kind: scripted sessions through the keyboard ramp."""
+    from agents import make_operator
+    from agents.cloning import KeyedOperator, record_demonstrations
+    from shared_env.analysis.io import write_json
+    from shared_env.config import EnvConfig
+
+    episodes = 12 if args.episodes is None else args.episodes
+    if episodes < 1:
+        raise SystemExit(f"--episodes={episodes!r} is invalid: must be >= 1")
+    overrides = {"guarantees": "ignore", **overrides_from_text(args.config)}
+    try:
+        config = EnvConfig.from_mapping(overrides)
+        operator = KeyedOperator(
+            make_operator(args.operator, config=config), u_h_max=config.U_h, dt=config.dt
+        )
+    except ValueError as error:
+        raise SystemExit(str(error)) from error
+    meta = {
+        "source": f"scripted: {args.operator} through the keyboard ramp (not human data)",
+        "command": command,
+    }
+    sessions = record_demonstrations(
+        operator, episodes, args.scenario, args.filter, overrides, args.seed, meta
+    )
+    out = Path(args.out)
+    for session in sessions:
+        write_json(
+            out / f"{args.operator}-keys-{Path(args.scenario).stem}-{session.seed}.json",
+            session.to_dict(),
+        )
+    successes = sum(bool(s.steps[-1]["success"]) for s in sessions)
+    print(f"recorded {len(sessions)} sessions ({successes} reached the target) in {out}")
+    return 0
+
+
+def clone(args: argparse.Namespace, command: str) -> int:
+    """The ``bc`` kind: behaviour cloning from the --sessions files."""
+    if not args.sessions:
+        raise SystemExit("shared-env train bc needs --sessions FILE ...")
+    require("shared-env train", "stable_baselines3", "torch")
+    from agents.cloning import train_bc
+    from agents.training import choose_threads, save_record
+
+    choose_threads(args.threads)
+    name = args.name or "bc"
+    try:
+        model_record = train_bc(args.sessions, args.out, name, epochs=args.epochs, seed=args.seed)
+    except (OSError, ValueError) as error:
+        raise SystemExit(str(error)) from error
+    model_record["command"] = command
+    path = save_record(model_record, args.out)
+    fit = model_record["fit"]
+    print(
+        f"cloned {name} from {fit['pairs']} steps of {len(args.sessions)} sessions in "
+        f"{model_record['wall_time_s']} s wall (validation MSE {fit['validation_mse']:.4f}, "
+        f"action variance {fit['action_variance']:.4f}); wrote "
+        f"{args.out}/{model_record['model']} and {path}"
+    )
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    command = shlex.join(["shared-env", "train", *(argv or sys.argv[1:])])
+    if args.kind == "demonstrations":
+        return record_demos(args, command)
+    if args.kind == "bc":
+        return clone(args, command)
     from shared_env.cli.falsify import parse_list
     from shared_env.filters import list_filters
 
@@ -166,11 +278,10 @@ def main(argv: list[str] | None = None) -> int:
         spec = _spec(args, TrainSpec, net_arch, log_std_init, ppo, against[0])
     except (TypeError, ValueError) as error:
         raise SystemExit(f"--ppo={args.ppo!r} is invalid: {error}") from error
-    command = shlex.join(["shared-env", "train", *(argv or sys.argv[1:])])
     if args.sweep:
         from agents.frontier import frontier
 
-        if args.episodes < 1:
+        if args.episodes is not None and args.episodes < 1:
             raise SystemExit(f"--episodes={args.episodes!r} is invalid: must be >= 1")
         result = frontier(
             spec,
@@ -178,7 +289,7 @@ def main(argv: list[str] | None = None) -> int:
             parse_weights(args.sweep),
             args.out,
             figures=args.figures,
-            episodes=args.episodes,
+            episodes=400 if args.episodes is None else args.episodes,
             threads=args.threads,
             progress=not args.no_progress,
             command=command,
@@ -198,6 +309,8 @@ def main(argv: list[str] | None = None) -> int:
         threads=args.threads,
         tensorboard=args.tensorboard,
         progress=not args.no_progress,
+        time_limit_s=args.time_limit,
+        init=args.init,
     )
     record["command"] = command
     path = save_record(record, args.out)
@@ -239,6 +352,7 @@ def _spec(
     return spec_class(
         kind=args.kind,
         scenario=args.scenario,
+        mix=tuple(args.mix),
         total_steps=args.steps,
         num_envs=args.num_envs,
         seed=args.seed,
