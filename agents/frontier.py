@@ -16,6 +16,12 @@ episodes behind the filter it was trained against:
 The goal-seeking reference itself is evaluated too (w = infinity: a gap of 0). One figure per
 filter plots collision rate against naturalness gap, each point labelled with its weight.
 
+Each row also carries the input bandwidth and RMS jerk of :mod:`agents.likeness`, and per filter
+the frontier is calibrated against a human-likeness reference (by default ``keyed``: the scripted
+operator pressing keys through the keyboard ramp, a stand-in for a person at a keyboard):
+:func:`agents.likeness.calibrate_naturalness` interpolates the weight at which the adversary's
+bandwidth and jerk match the reference's (``calibration`` of the result).
+
 A model whose training record (``<out>/<name>.json``) holds the same spec and whose file still
 has the recorded SHA-256 is reused rather than trained again.
 """
@@ -55,7 +61,12 @@ COLUMNS = (
     "worst_least_clearance",
     "success_rate",
     "episodes",
+    "bandwidth_hz",
+    "jerk_rms",
 )
+#: Episodes of the likeness measures per row (seeds LIKENESS_SEED on).
+LIKENESS_EPISODES = 100
+LIKENESS_SEED = 300_000
 
 
 def model_name(filter_name: str, weight: float) -> str:
@@ -121,6 +132,22 @@ def evaluate_against(
     }
 
 
+def input_measures(
+    operator: Any, filter_name: str, spec: TrainSpec, episodes: int = LIKENESS_EPISODES
+) -> dict[str, float]:
+    """Bandwidth and RMS jerk of ``operator``'s inputs behind ``filter_name``
+    (:func:`agents.likeness.measures` over ``episodes`` seeded episodes)."""
+    from agents.likeness import measures, operator_signals
+    from shared_env.config import EnvConfig
+
+    config = spec.env_config()
+    signals = operator_signals(
+        operator, episodes, LIKENESS_SEED, spec.scenario, filter=filter_name, config=config
+    )
+    found = measures(signals, EnvConfig.from_mapping(config).dt)
+    return {"bandwidth_hz": found["bandwidth_hz"], "jerk_rms": found["jerk_rms"]}
+
+
 def trained_model(
     spec: TrainSpec, out: Path, name: str, threads: int | None, progress: bool, command: str
 ) -> tuple[Path, dict[str, Any]]:
@@ -129,7 +156,10 @@ def trained_model(
     model_path = out / f"{name}.zip"
     if record_path.is_file() and model_path.is_file():
         record = json.loads(record_path.read_text())
-        same_spec = record.get("spec") == json.loads(json.dumps(asdict(spec)))
+        wanted = json.loads(json.dumps(asdict(spec)))
+        # Fields added to TrainSpec after a record was written held their defaults then.
+        defaults = json.loads(json.dumps(asdict(TrainSpec(kind=spec.kind))))
+        same_spec = {**defaults, **record.get("spec", {})} == wanted
         if same_spec and record.get("sha256") == file_sha256(model_path.read_bytes()):
             return model_path, record
     record = train(spec, out, name, threads=threads, progress=progress)
@@ -217,6 +247,7 @@ def frontier(
     threads: int | None = None,
     progress: bool = True,
     command: str = "",
+    likeness_reference: str = "keyed",
 ) -> dict[str, Any]:
     """Train (or reuse) one adversary per (filter, weight), evaluate each, draw the frontier.
 
@@ -229,11 +260,17 @@ def frontier(
         figures: folder of ``frontier-<filter>.png``, ``frontier.csv`` and ``frontier.md``
             (default ``out``).
         episodes: evaluation episodes per model (seeds EVALUATION_SEED on).
+        likeness_reference: operator name (:func:`agents.make_operator`) whose bandwidth and
+            jerk the naturalness weight is calibrated against.
 
     Returns:
-        ``rows`` (one per model plus one goal-seeking row per filter), ``table_markdown`` and
-        the ``written`` paths.
+        ``rows`` (one per model plus one goal-seeking row per filter), ``calibration`` (per
+        filter: the reference's measures and :func:`agents.likeness.calibrate_naturalness`),
+        ``table_markdown`` and the ``written`` paths.
     """
+    from agents import make_operator
+    from agents.likeness import calibrate_naturalness
+
     if base.kind != "adversary":
         raise ValueError(f"kind={base.kind!r} is invalid for a frontier: must be 'adversary'")
     if not filters or not weights:
@@ -248,32 +285,33 @@ def frontier(
     rows: list[dict[str, Any]] = []
     models: list[dict[str, Any]] = []
     written: list[Path] = []
+    calibration: dict[str, Any] = {}
     for filter_name in filters:
         filter_rows: list[dict[str, Any]] = []
-        reference = evaluate_against(
-            GoalSeeking(), filter_name, replace(base, against=filter_name), episodes
-        )
+        filter_spec = replace(base, against=filter_name)
+        reference = evaluate_against(GoalSeeking(), filter_name, filter_spec, episodes)
         filter_rows.append(
             {
                 "filter": filter_name,
                 "operator": "goal-seeking",
                 "naturalness_weight": None,
                 **reference,
+                **input_measures(GoalSeeking(), filter_name, filter_spec),
             }
         )
         for weight in weights:
             spec = replace(base, against=filter_name, naturalness=float(weight))
             name = model_name(filter_name, weight)
             path, record = trained_model(spec, out, name, threads, progress, command)
-            result = evaluate_against(
-                PPOOperator(path, sha256=record["sha256"]), filter_name, spec, episodes
-            )
+            operator = PPOOperator(path, sha256=record["sha256"])
+            result = evaluate_against(operator, filter_name, spec, episodes)
             filter_rows.append(
                 {
                     "filter": filter_name,
                     "operator": name,
                     "naturalness_weight": float(weight),
                     **result,
+                    **input_measures(operator, filter_name, spec),
                 }
             )
             models.append(
@@ -285,10 +323,17 @@ def frontier(
                     "steps_trained": record["steps_trained"],
                 }
             )
+        likeness_operator = make_operator(likeness_reference, config=filter_spec.env_config())
+        target = input_measures(likeness_operator, filter_name, filter_spec)
+        calibration[filter_name] = {
+            "reference": likeness_reference,
+            **target,
+            **calibrate_naturalness([float(w) for w in weights], filter_rows[1:], target),
+        }
         png = figures / f"frontier-{filter_name}.png"
         written.append(atomic_write_bytes(png, frontier_figure(filter_name, filter_rows)))
         rows.extend(filter_rows)
-    table = markdown_table(rows)
+    table = markdown_table(rows) + calibration_text(calibration)
     written.append(write_csv(figures / "frontier.csv", [{c: r[c] for c in COLUMNS} for r in rows]))
     written.append(atomic_write_text(figures / "frontier.md", table))
     written.append(
@@ -303,7 +348,26 @@ def frontier(
                 "command": command,
                 "models": models,
                 "rows": rows,
+                "likeness_reference": likeness_reference,
+                "calibration": calibration,
             },
         )
     )
-    return {"rows": rows, "table_markdown": table, "written": written}
+    return {"rows": rows, "calibration": calibration, "table_markdown": table, "written": written}
+
+
+def calibration_text(calibration: dict[str, Any]) -> str:
+    """One Markdown line per filter: the naturalness weight whose inputs match the reference."""
+    lines = []
+    for filter_name, found in calibration.items():
+        how = (
+            "interpolated between the two weights that bracket it"
+            if found["bracketed"]
+            else ("not bracketed by the weights trained: the nearest weight")
+        )
+        lines.append(
+            f"* `{filter_name}`: inputs like `{found['reference']}` (bandwidth "
+            f"{found['bandwidth_hz']:.2f} Hz, RMS jerk {found['jerk_rms']:.0f} rad/s^3) at "
+            f"naturalness weight **w = {found['weight']:.3g}** ({how})"
+        )
+    return "\nCalibrated naturalness:\n\n" + "\n".join(lines) + "\n" if lines else ""

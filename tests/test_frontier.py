@@ -73,6 +73,10 @@ def test_the_sweep_writes_table_figures_and_reuses_its_models(tmp_path, monkeypa
     table = pd.read_csv(figures / "frontier.csv")
     assert list(table.columns) == list(COLUMNS) and len(table) == 3
     assert "| none | goal-seeking | ref |" in (figures / "frontier.md").read_text()
+    assert all(r["jerk_rms"] >= 0 for r in result["rows"])
+    calibration = result["calibration"]["none"]
+    assert calibration["reference"] == "keyed" and min(0.0, 1.0) <= calibration["weight"] <= 1.0
+    assert "Calibrated naturalness" in (figures / "frontier.md").read_text()
     record = json.loads((out / "frontier.json").read_text())
     assert [m["name"] for m in record["models"]] == names[1:]
     assert json.loads((out / f"{names[2]}.json").read_text())["spec"]["naturalness"] == 1.0
@@ -85,3 +89,13 @@ def test_the_sweep_writes_table_figures_and_reuses_its_models(tmp_path, monkeypa
         tiny_spec(), ["none"], [0.0, 1.0], out, figures=figures, episodes=4, progress=False
     )
     assert again["rows"] == result["rows"]
+
+
+def test_the_calibration_line_names_the_weight_and_whether_it_was_bracketed():
+    from agents.frontier import calibration_text
+
+    found = {"reference": "keyed", "bandwidth_hz": 0.5, "jerk_rms": 100.0, "weight": 0.42}
+    text = calibration_text({"harmonic": {**found, "bracketed": True}})
+    assert "w = 0.42" in text and "interpolated" in text and "`harmonic`" in text
+    assert "not bracketed" in calibration_text({"none": {**found, "bracketed": False}})
+    assert calibration_text({}) == ""

@@ -42,7 +42,13 @@ from pathlib import Path
 from typing import Any
 
 from shared_env.analysis.paths import argument_type, config_text, file_stem, output_folder
-from shared_env.cli.common import CommandParser, model_file, require, scenario_name
+from shared_env.cli.common import (
+    CommandParser,
+    model_file,
+    operator_name,
+    require,
+    scenario_name,
+)
 from shared_env.config import overrides_from_text
 
 #: The surrogate kinds of ``agents.training.KINDS`` (repeated here so that ``--help`` does not
@@ -144,6 +150,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         default=None,
         help="evaluation episodes per model (--sweep, default 400); sessions to record "
         "(demonstrations, default 12)",
+    )
+    parser.add_argument(
+        "--likeness-reference",
+        default="keyed",
+        type=operator_name,
+        help="operator whose input bandwidth and jerk calibrate the naturalness weight (--sweep)",
     )
     parser.add_argument(
         "--figures",
@@ -293,6 +305,7 @@ def main(argv: list[str] | None = None) -> int:
             threads=args.threads,
             progress=not args.no_progress,
             command=command,
+            likeness_reference=args.likeness_reference,
         )
         print(result["table_markdown"], end="")
         print("wrote " + ", ".join(str(p) for p in result["written"]))
