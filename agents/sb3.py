@@ -17,6 +17,12 @@ directly and skips building the vector env's batched info dict, which SB3 never 
 pins the result to SB3's DummyVecEnv over single envs); a reference operator then sees only
 ``info["t"]``.
 
+``render_mode="rgb_array"`` draws every env with the single env's renderer
+(:class:`shared_env.viz.render.Renderer`): ``get_images()`` returns one frame per env, the frame
+env i of a single env would render after the same steps, and ``render()`` tiles them (SB3's
+``VecEnv.render``), so SB3's ``VecVideoRecorder`` records from it. Without a render mode no
+renderer is built and stepping does no drawing work.
+
 Importing this module needs the ``rl`` extra (stable-baselines3 and torch).
 """
 
@@ -26,6 +32,7 @@ import hashlib
 import io
 import json
 import time
+import warnings
 import zipfile
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -38,8 +45,9 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 from agents.base import BaseOperator
 from shared_env.config import EnvConfig
 from shared_env.filters import SafetyFilter
-from shared_env.scenarios import Scenario
+from shared_env.scenarios import Episode, Scenario
 from shared_env.sim.actions import validate_actions
+from shared_env.sim.state import KernelState
 from shared_env.vector import SharedControlVectorEnv
 
 #: A reference operator's actions for a batch: (obs (N, d), info) -> (N,).
@@ -61,6 +69,8 @@ class SB3VecEnv(VecEnv):
             observation (the "natural" adversary of RIGID, He et al. CoRL 2023: it pays for
             straying from what a competent operator would do). 0 disables it.
         full_info: also put the env's whole final info in the info of an env that ended.
+        render_mode: None (default: no frames) or "rgb_array" (``get_images()`` and
+            ``render()`` return frames; see the module's docstring).
     """
 
     def __init__(
@@ -74,7 +84,12 @@ class SB3VecEnv(VecEnv):
         reference: BaseOperator | None = None,
         naturalness: float = 0.0,
         full_info: bool = False,
+        render_mode: str | None = None,
     ) -> None:
+        if render_mode not in RENDER_MODES:
+            raise ValueError(
+                f"render_mode={render_mode!r} is invalid: choose from {list(RENDER_MODES)}"
+            )
         if not np.isfinite(naturalness) or naturalness < 0:
             raise ValueError(f"naturalness={naturalness!r} is invalid: must be finite and >= 0")
         if naturalness > 0 and reference is None:
@@ -87,7 +102,11 @@ class SB3VecEnv(VecEnv):
             reward=reward,
             autoreset_mode="SameStep",
         )
+        self._render_mode = render_mode
         super().__init__(num_envs, self.env.single_observation_space, self.env.single_action_space)
+        self.metadata["render_fps"] = self.env.metadata["render_fps"]
+        #: One renderer per env, each with its episode's trail (built at the first reset).
+        self._renderers: list[Any] = []
         self.reference = reference
         self.naturalness = float(naturalness)
         self.full_info = full_info
@@ -122,6 +141,8 @@ class SB3VecEnv(VecEnv):
         self._returns[:] = 0.0
         self._lengths[:] = 0
         self.reset_infos = [{} for _ in range(self.num_envs)]
+        if self.render_mode is not None:
+            self._start_frames()
         return self._obs
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -170,6 +191,8 @@ class SB3VecEnv(VecEnv):
             self._returns[dones] = 0.0
             self._lengths[dones] = 0
         self._obs = obs
+        if self._renderers:
+            self._record_frames(dones)
         if self.naturalness > 0:  # the reference operator's info; unread otherwise
             self._info = {"t": self.env.state.column("t")}
         return obs, rewards, dones, infos
@@ -192,9 +215,14 @@ class SB3VecEnv(VecEnv):
         )
 
     def close(self) -> None:
+        for renderer in self._renderers:
+            renderer.close()
+        self._renderers = []
         self.env.close()
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        if attr_name == "render_mode":  # the adapter's, not the vector env's (always None)
+            return [self._render_mode for _ in self._get_indices(indices)]
         value = getattr(self.env, attr_name)
         return [value for _ in self._get_indices(indices)]
 
@@ -218,21 +246,82 @@ class SB3VecEnv(VecEnv):
         wrapped = isinstance(wrapper_class, type) and issubclass(Monitor, wrapper_class)
         return [wrapped for _ in self._get_indices(indices)]
 
+    # --- frames -----------------------------------------------------------------------------
     def get_images(self) -> Sequence[np.ndarray | None]:
-        raise NotImplementedError(RENDER_UNSUPPORTED)
+        """One (FRAME_HEIGHT, FRAME_WIDTH, 3) uint8 frame per env with ``render_mode=
+        "rgb_array"``: what a single env with env i's seed renders after the same steps (its
+        episode's trail, goal points and status panel). Without a render mode, a warning and
+        ``None`` per env (as SB3's DummyVecEnv does)."""
+        if self.render_mode != "rgb_array":
+            warnings.warn(
+                f"The render mode is {self.render_mode}, but this method assumes it is "
+                "`rgb_array` to obtain images (SB3VecEnv(..., render_mode='rgb_array')).",
+                stacklevel=2,
+            )
+            return [None for _ in range(self.num_envs)]
+        if not self._renderers:
+            raise RuntimeError("SB3VecEnv: call reset() before rendering")
+        return [r.render(view) for r, view in zip(self._renderers, self._views, strict=True)]
 
-    def render(self, mode: str | None = None) -> np.ndarray | None:
-        """Not supported (NotImplementedError): the batch has no frames. Render a single env."""
-        raise NotImplementedError(RENDER_UNSUPPORTED)
+    def _start_frames(self) -> None:
+        """New renderers' trails for the episodes every env starts at ``reset()``."""
+        from shared_env.viz.render import Renderer
+
+        self._views = [BatchMemberView(self.env, i) for i in range(self.num_envs)]
+        if not self._renderers:
+            self._renderers = [Renderer(view) for view in self._views]
+        for renderer, view in zip(self._renderers, self._views, strict=True):
+            renderer.reset(view)
+
+    def _record_frames(self, dones: np.ndarray) -> None:
+        """Extend each env's trail by the step just taken; an env that ended (and was reset in
+        the same step, as SB3 expects) starts the trail of its new episode, as a single env
+        reset by SB3's DummyVecEnv does."""
+        for i, (renderer, view) in enumerate(zip(self._renderers, self._views, strict=True)):
+            if dones[i]:
+                view.episode = self.env.state.episode(i)
+                renderer.reset(view)
+            else:
+                renderer.record(view, self.env.state.info(i))
 
 
-#: Why :class:`SB3VecEnv` does not render, and what to use instead.
-RENDER_UNSUPPORTED = (
-    "SB3VecEnv does not render (render_mode is None): the batched kernel keeps no frames. "
-    "Record videos on a single env: gymnasium.wrappers.RecordVideo(gymnasium.make("
-    "'shared_env/SharedControl-v1', render_mode='rgb_array'), ...), or SB3's VecVideoRecorder "
-    "over DummyVecEnv([lambda: gymnasium.make(..., render_mode='rgb_array')])"
-)
+#: Render modes of :class:`SB3VecEnv`.
+RENDER_MODES = (None, "rgb_array")
+
+
+class BatchMemberView:
+    """Env ``index`` of a vector env seen as the single env that the renderer draws.
+
+    :class:`shared_env.viz.render.Renderer` reads a single env's ``episode``, ``config``,
+    ``render_mode`` and ``state`` (its env 0); this view gives env ``index``'s episode and a
+    state whose pose, time and goal-point origin are env ``index``'s
+    (:meth:`KernelState.pose`, :meth:`KernelState.time`, :meth:`KernelState.entry_point`).
+    """
+
+    render_mode = "rgb_array"
+
+    def __init__(self, env: SharedControlVectorEnv, index: int) -> None:
+        self.config = env.config
+        self.metadata = env.metadata
+        self.state = MemberState(env.state, index)
+        self.episode: Episode = env.state.episode(index)
+
+
+class MemberState:
+    """The reading methods of a :class:`KernelState` for one of its envs, as env 0."""
+
+    def __init__(self, state: KernelState, index: int) -> None:
+        self._state = state
+        self.index = index
+
+    def pose(self, _: int = 0) -> tuple[float, float, float]:
+        return self._state.pose(self.index)
+
+    def time(self, _: int = 0) -> float:
+        return self._state.time(self.index)
+
+    def entry_point(self, _: int = 0) -> tuple[float, float]:
+        return self._state.entry_point(self.index)
 
 
 #: Serialized (pickled) entries of an SB3 ``data`` record that acting never needs, with what

@@ -1,4 +1,5 @@
-"""SB3VecEnv against SB3's conventions: reset options, Monitor statistics, rendering."""
+"""SB3VecEnv against SB3's conventions: reset options, Monitor statistics (rendering:
+test_sb3_render.py)."""
 
 from __future__ import annotations
 
@@ -55,12 +56,3 @@ def test_evaluate_policy_counts_episodes_without_a_monitor_warning():
         )
     assert lengths == [15, 15, 15, 15]
     assert len(rewards) == 4
-
-
-def test_rendering_is_refused_with_a_pointer_to_single_envs():
-    env = SB3VecEnv(2, config=CONFIG, seed=0)
-    assert env.render_mode is None
-    with pytest.raises(NotImplementedError, match="RecordVideo"):
-        env.render()
-    with pytest.raises(NotImplementedError, match="single env"):
-        env.get_images()
