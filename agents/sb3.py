@@ -23,6 +23,9 @@ env i of a single env would render after the same steps, and ``render()`` tiles 
 ``VecEnv.render``), so SB3's ``VecVideoRecorder`` records from it. Without a render mode no
 renderer is built and stepping does no drawing work.
 
+:class:`BatchedVecEnv` puts an :class:`SB3VecEnv` in place of the ``DummyVecEnv`` that rl-zoo3
+builds (its ``vec_env_wrapper`` hyperparameter).
+
 Importing this module needs the ``rl`` extra (stable-baselines3 and torch).
 """
 
@@ -40,10 +43,11 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvWrapper
 
 from agents.base import BaseOperator
 from shared_env.config import EnvConfig
+from shared_env.env import SharedControlEnv
 from shared_env.filters import SafetyFilter
 from shared_env.scenarios import Episode, Scenario
 from shared_env.sim.actions import validate_actions
@@ -322,6 +326,140 @@ class MemberState:
 
     def entry_point(self, _: int = 0) -> tuple[float, float]:
         return self._state.entry_point(self.index)
+
+
+class BatchedVecEnv(VecEnvWrapper):
+    """One :class:`SB3VecEnv` in place of a ``DummyVecEnv`` of single SharedControl-v1 envs.
+
+    For rl-zoo3's hyperparameter key ``vec_env_wrapper: agents.sb3.BatchedVecEnv``: rl-zoo3
+    builds ``n_envs`` single envs, each in SB3's ``Monitor``, in a ``DummyVecEnv``
+    (``make_vec_env``) and hands it to the wrapper, for training and for its evaluation env
+    alike. This wrapper builds an :class:`SB3VecEnv` of the same size from env 0's scenario,
+    filter, configuration, reward and render mode, with the seeds ``make_vec_env`` prepared
+    (env i: seed + i), and steps it instead: one kernel call per step rather than one Python
+    step per env. The single envs are never stepped.
+
+    What rl-zoo3 reads is kept: ``info["episode"]`` and ``is_success`` of an env that ended
+    (``rollout/ep_rew_mean``, ``rollout/success_rate``, ``EvalCallback``'s success rate), and
+    the monitor files: the episodes of env i are written to env i's ``Monitor`` log (the row
+    ``Monitor`` writes: r, l, t and its ``info_keywords``), which rl-zoo3's training plots read.
+
+    Raises ValueError for what the batched env cannot reproduce: a vec env other than
+    ``DummyVecEnv`` (``--vec-env subproc``), envs other than SharedControl-v1, wrappers
+    between ``Monitor`` and the env other than gymnasium's checks (``env_wrapper``,
+    ``gym.make(max_episode_steps=...)``: set ``config.max_steps`` instead), envs that differ in
+    configuration, and ``Monitor(reset_keywords=...)``.
+    """
+
+    def __init__(self, venv: VecEnv) -> None:
+        from stable_baselines3.common.monitor import Monitor
+        from stable_baselines3.common.vec_env import DummyVecEnv
+
+        if not isinstance(venv, DummyVecEnv):
+            raise ValueError(
+                f"venv={type(venv).__name__} is invalid for BatchedVecEnv: it replaces a "
+                "DummyVecEnv of single envs (rl-zoo3: --vec-env dummy, the default)"
+            )
+        self.monitors: list[Monitor | None] = []
+        singles: list[SharedControlEnv] = []
+        for i, wrapped in enumerate(venv.envs):
+            monitor = wrapped if isinstance(wrapped, Monitor) else None
+            singles.append(_bare_env(monitor.env if monitor is not None else wrapped, i))
+            if monitor is not None and monitor.reset_keywords:
+                raise ValueError(
+                    f"Monitor reset_keywords={monitor.reset_keywords!r} is invalid for "
+                    "BatchedVecEnv: its envs are reset without keywords"
+                )
+            self.monitors.append(monitor)
+        first = singles[0]
+        for i, single in enumerate(singles[1:], start=1):
+            same = (single.config, single.scenario, single.render_mode, single.reward_fn) == (
+                first.config,
+                first.scenario,
+                first.render_mode,
+                first.reward_fn,
+            )
+            if not same or _filter_identity(single) != _filter_identity(first):
+                raise ValueError(
+                    f"env {i} of the DummyVecEnv is configured differently from env 0: "
+                    "BatchedVecEnv steps one configuration"
+                )
+        keywords = {key for m in self.monitors if m is not None for key in m.info_keywords}
+        unknown = sorted(keywords - set(first.state.info(0)))
+        if unknown:
+            raise ValueError(
+                f"Monitor info_keywords {unknown} are invalid: not keys of SharedControl-v1's info"
+            )
+        batched = SB3VecEnv(
+            venv.num_envs,
+            scenario=first.scenario,
+            filter=first.safety_filter,
+            config=first.config,
+            reward=first.reward_fn,
+            seed=None,
+            full_info=bool(keywords - {"is_success", "collision"}),
+            render_mode="rgb_array" if first.render_mode == "rgb_array" else None,
+        )
+        # The seeds make_vec_env prepared for the first reset (VecEnv.seed(seed): seed + i).
+        batched._seeds = list(venv._seeds)
+        batched._options = [dict(options) for options in venv._options]
+        #: The DummyVecEnv replaced; kept for its Monitors' log files, closed with this env.
+        self.replaced = venv
+        super().__init__(batched)
+
+    def reset(self) -> np.ndarray:
+        return self.venv.reset()
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        if dones.any():
+            for i in np.flatnonzero(dones):
+                self._log_episode(self.monitors[i], infos[i])
+        return obs, rewards, dones, infos
+
+    @staticmethod
+    def _log_episode(monitor: Any, info: dict[str, Any]) -> None:
+        """The row SB3's ``Monitor`` writes for an episode that ended, into its log file."""
+        if monitor is None or monitor.results_writer is None:
+            return
+        episode = info["episode"]
+        row: dict[str, Any] = {
+            "r": round(episode["r"], 6),
+            "l": episode["l"],
+            "t": round(time.time() - monitor.t_start, 6),
+        }
+        for key in monitor.info_keywords:
+            row[key] = info[key] if key in info else info["final_info"][key]
+        monitor.results_writer.write_row(row)
+
+    def close(self) -> None:
+        self.venv.close()
+        self.replaced.close()
+
+
+def _filter_identity(env: SharedControlEnv) -> Any:
+    """A compiled filter's name and settings, or a Python filter's class."""
+    describe = getattr(env.safety_filter, "describe", None)
+    return describe() if callable(describe) else type(env.safety_filter)
+
+
+def _bare_env(env: Any, index: int) -> SharedControlEnv:
+    """The SharedControlEnv inside ``env``, through gymnasium's checking wrappers only."""
+    checks = (gym.wrappers.OrderEnforcing, gym.wrappers.PassiveEnvChecker)
+    inner = env
+    while isinstance(inner, gym.Wrapper):
+        if not isinstance(inner, checks):
+            raise ValueError(
+                f"env {index} of the DummyVecEnv is wrapped in {type(inner).__name__}, which "
+                "BatchedVecEnv cannot reproduce (for the episode length set config max_steps)"
+            )
+        inner = inner.env
+    if not isinstance(inner, SharedControlEnv):
+        raise ValueError(
+            f"env {index} of the DummyVecEnv is {type(inner).__name__}: BatchedVecEnv replaces "
+            "SharedControl-v1 envs only"
+        )
+    return inner
 
 
 #: Serialized (pickled) entries of an SB3 ``data`` record that acting never needs, with what
