@@ -384,6 +384,11 @@ class BatchedVecEnv(VecEnvWrapper):
                     f"env {i} of the DummyVecEnv is configured differently from env 0: "
                     "BatchedVecEnv steps one configuration"
                 )
+        if first.render_mode not in RENDER_MODES:
+            raise ValueError(
+                f"render_mode={first.render_mode!r} is invalid for BatchedVecEnv: choose from "
+                f"{list(RENDER_MODES)} (SB3's VecEnv.render shows rgb_array frames in a window)"
+            )
         keywords = {key for m in self.monitors if m is not None for key in m.info_keywords}
         unknown = sorted(keywords - set(first.state.info(0)))
         if unknown:
@@ -398,7 +403,7 @@ class BatchedVecEnv(VecEnvWrapper):
             reward=first.reward_fn,
             seed=None,
             full_info=bool(keywords - {"is_success", "collision"}),
-            render_mode="rgb_array" if first.render_mode == "rgb_array" else None,
+            render_mode=first.render_mode,
         )
         # The seeds make_vec_env prepared for the first reset (VecEnv.seed(seed): seed + i).
         batched._seeds = list(venv._seeds)

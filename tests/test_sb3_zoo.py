@@ -102,6 +102,8 @@ def test_what_the_batched_env_cannot_reproduce_is_refused():
     )
     with pytest.raises(ValueError, match="configured differently"):
         BatchedVecEnv(mixed)
+    with pytest.raises(ValueError, match="render_mode='human' is invalid"):
+        BatchedVecEnv(DummyVecEnv([lambda: single_env(config=CONFIG, render_mode="human")]))
     with pytest.raises(ValueError, match="info_keywords"):
         BatchedVecEnv(zoo_like(1, 0, info_keywords=("no_such_key",)))
 
