@@ -248,7 +248,7 @@ def likeness_figure(table: list[dict[str, Any]], path: Any) -> Any:
         lo, mid, hi = (row[f"time_to_target_{q}"] for q in ("p10", "median", "p90"))
         ax.plot([lo, hi], [k, k], color=colours[k], lw=2)
         ax.plot([mid], [k], "o", color=colours[k])
-    ax.set_xlabel("time to target (s): median, 10th-90th percentile")
+    ax.set_xlabel("time to target (s): median, p10-p90")
     ax.grid(axis="x", alpha=0.3)
     axes[0].set_yticks(y, names)
     axes[0].invert_yaxis()
