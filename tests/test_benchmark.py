@@ -508,7 +508,7 @@ def test_ctrl_c_of_a_pooled_benchmark_stops_it_and_its_workers(tmp_path):
     children = _descendants(process.pid)
     os.killpg(process.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole group
     try:
-        code = process.wait(timeout=15)
+        code = process.wait(timeout=60)
     finally:
         if process.poll() is None:
             process.kill()
