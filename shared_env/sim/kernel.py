@@ -134,8 +134,11 @@ def nearest_clearances(i: int, obstacles, n_obstacles: int, scratch):
 
 
 @jit
-def write_observation(i: int, a) -> None:
-    """Observation row i from the true pose (see the index table of SharedControlEnv)."""
+def write_observation(i: int, a, target_distance: float) -> None:
+    """Observation row i from the true pose (see the index table of SharedControlEnv).
+
+    ``target_distance``: sqrt(dx^2 + dy^2) of the offset from the true position to the target.
+    """
     fstate = a.fstate
     obstacles = a.obstacles
     scratch = a.scratch
@@ -151,7 +154,7 @@ def write_observation(i: int, a) -> None:
     row[4] = fstate[i, S.V]
     dx = fstate[i, S.TARGET_X] - x
     dy = fstate[i, S.TARGET_Y] - y
-    row[5] = min(OBS_LIMIT, math.sqrt(dx * dx + dy * dy))
+    row[5] = min(OBS_LIMIT, target_distance)
     row[6] = math.atan2(cos_t * dy - sin_t * dx, cos_t * dx + sin_t * dy)
     n = a.istate[i, I.N_OBSTACLES]
     k_obs = int(a.params[P.K_OBS])
@@ -362,7 +365,9 @@ def reset_env(i: int, a) -> None:
     out[O.V] = params[P.V]
     out[O.TARGET_DISTANCE] = target_distance
     out[O.FEASIBLE] = 1.0
-    write_observation(i, a)
+    dx = fstate[i, S.TARGET_X] - x
+    dy = fstate[i, S.TARGET_Y] - y
+    write_observation(i, a, math.sqrt(dx * dx + dy * dy))
 
 
 @jit_entry
@@ -581,7 +586,7 @@ def advance(i: int, u_h: float, omega_command: float, a) -> None:
     out[O.REWARD] = r_progress + r_reach + r_collision + r_oob + r_time + r_intervention + r_closing
     fstate[i, S.PREV_TARGET_DIST] = target_distance
     fstate[i, S.PREV_CLEARANCE] = clearance
-    write_observation(i, a)
+    write_observation(i, a, target_distance)
 
 
 @jit
