@@ -55,13 +55,8 @@ def arc_step_rotated(
     instead of five per step): returns ``(x, y, theta, cos(theta), sin(theta))`` after dt.
     """
     half_turn = 0.5 * omega * dt
-    if half_turn == 0.0:
-        # cos(+-0) = 1 and sin(+-0) = +-0 exactly: a straight step needs no trigonometry.
-        cos_a = 1.0
-        sin_a = half_turn
-    else:
-        cos_a = math.cos(half_turn)
-        sin_a = math.sin(half_turn)
+    cos_a = math.cos(half_turn)
+    sin_a = math.sin(half_turn)
     chord = v * dt * (sin_a / half_turn if abs(half_turn) >= 1e-4 else sinc(half_turn))
     cos_mid = cos_t * cos_a - sin_t * sin_a
     sin_mid = sin_t * cos_a + cos_t * sin_a

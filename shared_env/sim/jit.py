@@ -11,11 +11,6 @@ be compiled without numba's reference counting (``_nrt=False``), which otherwise
 increments on every array passed between the kernel's small functions and made a step several
 times slower. Numba versions that do not know the option compile with reference counting.
 
-Division follows IEEE 754 (``error_model="numpy"``): x / 0 is inf or nan instead of a
-ZeroDivisionError, so no division carries a test for a zero divisor; a non-finite pose ends the
-episode as ``invalid``. Quotients of non-zero divisors are the same bits either way. Fast-math
-flags are not used: they let LLVM reorder floating-point arithmetic, which changes trajectories.
-
 Caching. Numba's own cache checks only the source file of the function it compiled, but the
 kernel's entry points inline functions from many modules (a filter's step, the field, the
 plant): after an edit of one of those, numba would load stale machine code. The kernel's
@@ -113,7 +108,6 @@ _install_cache_locator()
 
 
 def _njit(**options):
-    options.setdefault("error_model", "numpy")
     try:
         decorator = numba.njit(_nrt=False, **options)
     except (TypeError, KeyError, ValueError):  # pragma: no cover - older/newer numba

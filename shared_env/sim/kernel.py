@@ -134,11 +134,8 @@ def nearest_clearances(i: int, obstacles, n_obstacles: int, scratch):
 
 
 @jit
-def write_observation(i: int, a, target_distance: float) -> None:
-    """Observation row i from the true pose (see the index table of SharedControlEnv).
-
-    ``target_distance``: sqrt(dx^2 + dy^2) of the offset from the true position to the target.
-    """
+def write_observation(i: int, a) -> None:
+    """Observation row i from the true pose (see the index table of SharedControlEnv)."""
     fstate = a.fstate
     obstacles = a.obstacles
     scratch = a.scratch
@@ -154,7 +151,7 @@ def write_observation(i: int, a, target_distance: float) -> None:
     row[4] = fstate[i, S.V]
     dx = fstate[i, S.TARGET_X] - x
     dy = fstate[i, S.TARGET_Y] - y
-    row[5] = min(OBS_LIMIT, target_distance)
+    row[5] = min(OBS_LIMIT, math.sqrt(dx * dx + dy * dy))
     row[6] = math.atan2(cos_t * dy - sin_t * dx, cos_t * dx + sin_t * dy)
     n = a.istate[i, I.N_OBSTACLES]
     k_obs = int(a.params[P.K_OBS])
@@ -365,9 +362,7 @@ def reset_env(i: int, a) -> None:
     out[O.V] = params[P.V]
     out[O.TARGET_DISTANCE] = target_distance
     out[O.FEASIBLE] = 1.0
-    dx = fstate[i, S.TARGET_X] - x
-    dy = fstate[i, S.TARGET_Y] - y
-    write_observation(i, a, math.sqrt(dx * dx + dy * dy))
+    write_observation(i, a)
 
 
 @jit_entry
@@ -586,15 +581,12 @@ def advance(i: int, u_h: float, omega_command: float, a) -> None:
     out[O.REWARD] = r_progress + r_reach + r_collision + r_oob + r_time + r_intervention + r_closing
     fstate[i, S.PREV_TARGET_DIST] = target_distance
     fstate[i, S.PREV_CLEARANCE] = clearance
-    write_observation(i, a, target_distance)
+    write_observation(i, a)
 
 
-@jit
+@jit_entry
 def step_env(i: int, action: float, a) -> None:
-    """One full control period of env i with a compiled filter; action in [-1, 1] (clipped).
-
-    The single env calls it from Python (compiled on its own); the batch kernels inline it.
-    """
+    """One full control period of env i with a compiled filter; action in [-1, 1] (clipped)."""
     u_h = a.params[P.U_H] * min(1.0, max(-1.0, action))
     measure(i, a)
     omega = filter_step(i, u_h, a)
@@ -608,9 +600,13 @@ def copy_row(destination, source) -> None:
         destination[k] = source[k]
 
 
-@jit
+@jit_entry
 def batch_env(i: int, actions, mode: int, a) -> None:
-    """Env i's part of a batch step, with gymnasium's autoreset semantics (see step_batch)."""
+    """Env i's part of a batch step, with gymnasium's autoreset semantics (see step_batch).
+
+    It stays a call (not inlined): inlined into a ``prange`` body, numba 0.68 drops stores to
+    arrays reached through the :data:`KernelArrays` tuple.
+    """
     done = a.done
     status = a.status
     status[i] = STATUS_OK
@@ -628,24 +624,6 @@ def batch_env(i: int, actions, mode: int, a) -> None:
         status[i] = reset_episode(i, a)
 
 
-#: Envs per call of :func:`batch_range` in the parallel kernel.
-BATCH_CHUNK = 32
-
-
-@jit_entry
-def batch_range(start: int, stop: int, actions, mode: int, a) -> None:
-    """:func:`batch_env` for envs ``start`` .. ``stop - 1``, with the whole step inlined.
-
-    The loop over envs sits inside this one call: a compiled call receives the
-    :data:`KernelArrays` tuple by value (some 160 machine words pushed on the stack), which cost
-    about a quarter of an env-step when it was paid per env. It stays a call from the batch
-    kernels (not inlined): inlined into a ``prange`` body, numba 0.68 drops stores to arrays
-    reached through the tuple.
-    """
-    for i in range(start, stop):
-        batch_env(i, actions, mode, a)
-
-
 @jit_parallel
 def step_batch(actions, mode: int, a) -> None:
     """One control period of every env, in parallel over numba's threads.
@@ -654,14 +632,10 @@ def step_batch(actions, mode: int, a) -> None:
     (their action is ignored, reward 0, not terminated). AUTORESET_SAME_STEP: envs that end
     within this step have their last observation, outputs and state copied to the ``final_*``
     arrays and are reset at once. On return ``done[i]`` says whether env i ended this step, and
-    ``status[i]`` is the STATUS_* of any reset made. The envs go to the threads in chunks of
-    :data:`BATCH_CHUNK` (every env's step is independent of the others').
+    ``status[i]`` is the STATUS_* of any reset made.
     """
-    n = actions.shape[0]
-    chunks = (n + BATCH_CHUNK - 1) // BATCH_CHUNK
-    for c in prange(chunks):
-        start = c * BATCH_CHUNK
-        batch_range(start, min(n, start + BATCH_CHUNK), actions, mode, a)
+    for i in prange(actions.shape[0]):
+        batch_env(i, actions, mode, a)
 
 
 @jit_entry
@@ -672,7 +646,8 @@ def step_batch_serial(actions, mode: int, a) -> None:
     It is a function of its own, not the same Python function compiled twice: numba's on-disk
     cache is keyed by the Python function, so the two would load each other's machine code.
     """
-    batch_range(0, actions.shape[0], actions, mode, a)
+    for i in range(actions.shape[0]):
+        batch_env(i, actions, mode, a)
 
 
 def allocate(n_envs: int, n_obstacles: int, history_length: int, k_obs: int) -> KernelArrays:
