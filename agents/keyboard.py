@@ -343,7 +343,7 @@ class TeleopSession:
             self.filter_name,
             self.seed,
             meta={
-                "source": "scripts/teleop.py",
+                "source": "shared-env teleop",
                 "operator": "KeyboardRamp",
                 "rate": self.operator.rate,
                 "saturation": self.operator.saturation,

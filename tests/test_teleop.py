@@ -153,6 +153,7 @@ def test_teleop_recording_replays_exactly(teleop_recording):
     session, paths = teleop_recording
     loaded = Session.load(paths[0])
     assert loaded.seed == 3 and loaded.filter == "harmonic" and len(loaded.steps) == 24
+    assert loaded.meta["source"] == "shared-env teleop"
     result = replay(loaded)
     assert result.matches and result.first_mismatch is None and result.max_pose_error == 0.0
     assert "matches" in result.message
