@@ -22,7 +22,6 @@ the ramped, piecewise-linear inputs of keyboard teleoperation. They are scripted
 
 from __future__ import annotations
 
-import hashlib
 import os
 import platform
 import time
@@ -301,19 +300,14 @@ def train_bc(
         observations, actions, net_arch, epochs, batch_size, learning_rate, seed
     )
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
-    out.mkdir(parents=True, exist_ok=True)
-    model_path = out / f"{name}.zip"
-    partial = out / f".{name}.partial.zip"
-    try:
-        model.save(str(partial))
-        os.replace(partial, model_path)
-    finally:
-        partial.unlink(missing_ok=True)
+    from agents.sb3 import save_sb3_model
+
+    model_path, sha256 = save_sb3_model(model, out, name)
     scenarios = sorted({s.scenario.get("name", "?") for s in sessions})
     return {
         "name": name,
         "model": model_path.name,
-        "sha256": hashlib.sha256(model_path.read_bytes()).hexdigest(),
+        "sha256": sha256,
         "kind": "behaviour-cloning",
         "sessions": [str(p) for p in session_paths],
         "session_sources": sorted({str(s.meta.get("source", "unknown")) for s in sessions}),

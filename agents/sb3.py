@@ -492,6 +492,22 @@ def file_sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+def save_sb3_model(model: Any, out: Path, name: str) -> tuple[Path, str]:
+    """Save ``model`` as ``<out>/<name>.zip`` atomically (through a hidden partial file, so an
+    interruption never leaves a half-written model); the path and the file's SHA-256."""
+    import os
+
+    out.mkdir(parents=True, exist_ok=True)
+    model_path = out / f"{name}.zip"
+    partial = out / f".{name}.partial.zip"
+    try:
+        model.save(str(partial))
+        os.replace(partial, model_path)
+    finally:
+        partial.unlink(missing_ok=True)
+    return model_path, file_sha256(model_path.read_bytes())
+
+
 def _space_shape(data: Mapping[str, Any], key: str, path: Path) -> tuple[int, ...]:
     space = data.get(key)
     shape = space.get("_shape") if isinstance(space, Mapping) else None

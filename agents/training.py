@@ -20,7 +20,6 @@ Importing this module needs the ``rl`` extra.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import platform
@@ -40,7 +39,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 import shared_env
-from agents.sb3 import SB3VecEnv, load_sb3_model
+from agents.sb3 import SB3VecEnv, load_sb3_model, save_sb3_model
 from agents.scripted import GoalSeeking
 from shared_env.analysis.io import write_json
 from shared_env.analysis.paths import file_stem, output_folder
@@ -342,18 +341,11 @@ def train(
         tb_log_name=name,
     )
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
-    out.mkdir(parents=True, exist_ok=True)
-    model_path = out / f"{name}.zip"
-    partial = out / f".{name}.partial.zip"
-    try:
-        model.save(str(partial))
-        os.replace(partial, model_path)
-    finally:
-        partial.unlink(missing_ok=True)
+    model_path, sha256 = save_sb3_model(model, out, name)
     record = {
         "name": name,
         "model": model_path.name,
-        "sha256": hashlib.sha256(model_path.read_bytes()).hexdigest(),
+        "sha256": sha256,
         "spec": asdict(spec),
         "filter": spec.filter,
         "reward": spec.reward,
