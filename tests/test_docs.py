@@ -134,6 +134,8 @@ def test_license_citation_and_changelog_agree_with_the_package() -> None:
     assert version == shared_env.__version__
     license_text = (ROOT / "LICENSE").read_text()
     assert license_text.startswith("MIT License") and "2026 The shared_env authors" in license_text
+    assert project["project"]["license"] == "MIT"  # an SPDX expression, as PEP 639 asks
+    assert project["project"]["license-files"] == ["LICENSE"]
     citation = yaml.safe_load((ROOT / "CITATION.cff").read_text())
     assert citation["cff-version"] == "1.2.0"
     assert str(citation["version"]) == version
