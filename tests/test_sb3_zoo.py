@@ -137,7 +137,7 @@ def spy(self, model):
         env=type(env).__name__,
         inner=type(getattr(env, "venv", None)).__name__,
         num_envs=env.num_envs,
-        single_env_steps=sum(m.get_total_steps() for m in getattr(env, "monitors", env.envs)),
+        single_env_steps=sum(m.get_total_steps() for m in env.monitors if m is not None),
         eval_env=type(evaluation.eval_env).__name__,
         num_timesteps=model.num_timesteps,
         success_buffer=len(model.ep_success_buffer),
