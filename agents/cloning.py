@@ -23,7 +23,6 @@ the ramped, piecewise-linear inputs of keyboard teleoperation. They are scripted
 from __future__ import annotations
 
 import os
-import platform
 import time
 from collections.abc import Iterable
 from pathlib import Path
@@ -32,7 +31,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import shared_env
 from agents.base import BaseOperator, StatefulOperator
 from agents.keyboard import DEFAULT_RATE, ramp_value
 from shared_env.analysis.paths import file_stem, output_folder
@@ -288,7 +286,6 @@ def train_bc(
 ) -> dict[str, Any]:
     """Clone the sessions' operator: save ``<out>/<name>.zip`` and return its record (the
     caller saves it with :func:`agents.training.save_record`)."""
-    import stable_baselines3 as sb3
     import torch
 
     file_stem(name, "name")
@@ -300,7 +297,7 @@ def train_bc(
         observations, actions, net_arch, epochs, batch_size, learning_rate, seed
     )
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
-    from agents.sb3 import save_sb3_model
+    from agents.sb3 import library_versions, save_sb3_model
 
     model_path, sha256 = save_sb3_model(model, out, name)
     scenarios = sorted({s.scenario.get("name", "?") for s in sessions})
@@ -326,12 +323,6 @@ def train_bc(
         "cpu_time_s": round(cpu, 2),
         "torch_threads": torch.get_num_threads(),
         "cpu_count": os.cpu_count(),
-        "versions": {
-            "shared_env": shared_env.__version__,
-            "stable_baselines3": sb3.__version__,
-            "torch": torch.__version__,
-            "numpy": np.__version__,
-            "python": platform.python_version(),
-        },
+        "versions": library_versions(),
         "command": None,
     }

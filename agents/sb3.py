@@ -492,6 +492,24 @@ def file_sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+def library_versions() -> dict[str, str]:
+    """Versions of the libraries a saved model depends on, for its training record."""
+    import platform
+
+    import stable_baselines3
+    import torch
+
+    import shared_env
+
+    return {
+        "shared_env": shared_env.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+    }
+
+
 def save_sb3_model(model: Any, out: Path, name: str) -> tuple[Path, str]:
     """Save ``model`` as ``<out>/<name>.zip`` atomically (through a hidden partial file, so an
     interruption never leaves a half-written model); the path and the file's SHA-256."""

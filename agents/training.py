@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import json
 import os
-import platform
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -32,14 +31,13 @@ from typing import Any
 import gymnasium as gym
 import numba
 import numpy as np
-import stable_baselines3 as sb3
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 import shared_env
-from agents.sb3 import SB3VecEnv, load_sb3_model, save_sb3_model
+from agents.sb3 import SB3VecEnv, library_versions, load_sb3_model, save_sb3_model
 from agents.scripted import GoalSeeking
 from shared_env.analysis.io import write_json
 from shared_env.analysis.paths import file_stem, output_folder
@@ -355,13 +353,7 @@ def train(
         "cpu_time_s": round(cpu, 2),
         "torch_threads": threads,
         "cpu_count": os.cpu_count(),
-        "versions": {
-            "shared_env": shared_env.__version__,
-            "stable_baselines3": sb3.__version__,
-            "torch": torch.__version__,
-            "numpy": np.__version__,
-            "python": platform.python_version(),
-        },
+        "versions": library_versions(),
         "time_limit_s": time_limit_s,
         "init": None if init is None else str(init),
         "stopped_by_time_limit": bool(limit is not None and limit.stopped),
