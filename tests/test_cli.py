@@ -52,6 +52,9 @@ def test_usage_and_unknown_commands(capsys):
         (["teleop", "--filter", "nope"], "filter 'nope'"),
         (["train", "cooperative", "--scenario", "moon"], "scenario 'moon'"),
         (["train", "sprinter"], "invalid choice"),
+        (["train", "cooperative", "--time-limit", "0"], "'0' is invalid: must be finite and > 0"),
+        (["train", "cooperative", "--time-limit", "nan"], "'nan' is invalid"),
+        (["train", "cooperative", "--time-limit", "soon"], "expected a number of seconds"),
     ],
 )
 def test_bad_names_end_with_one_error_line_and_status_2(argv, expected, capsys):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import math
 from pathlib import Path
 from typing import NoReturn
 
@@ -145,6 +146,17 @@ def model_file(value: str) -> str:
     if path.suffix.lower() != ".zip" or not path.is_file():
         raise _type_error(f"model {value!r} is invalid: no such .zip file")
     return value
+
+
+def positive_seconds(value: str) -> float:
+    """argparse type: a finite number of seconds > 0."""
+    try:
+        seconds = float(value)
+    except ValueError:
+        raise _type_error(f"{value!r} is invalid: expected a number of seconds") from None
+    if not math.isfinite(seconds) or seconds <= 0:
+        raise _type_error(f"{value!r} is invalid: must be finite and > 0 seconds")
+    return seconds
 
 
 class CommandParser(argparse.ArgumentParser):

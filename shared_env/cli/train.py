@@ -46,6 +46,7 @@ from shared_env.cli.common import (
     CommandParser,
     model_file,
     operator_name,
+    positive_seconds,
     require,
     scenario_name,
 )
@@ -109,7 +110,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="further scenarios trained on side by side (the envs are split evenly)",
     )
     parser.add_argument(
-        "--time-limit", type=float, default=None, help="stop after this many seconds of wall time"
+        "--time-limit",
+        type=positive_seconds,
+        default=None,
+        help="stop after this many seconds of wall time",
     )
     parser.add_argument(
         "--init",
