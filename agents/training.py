@@ -154,7 +154,7 @@ def choose_threads(requested: int | None = None) -> int:
 
     The [64, 64] MLPs of these surrogates are far too small for intra-op parallelism to pay;
     on a 2-core machine one thread was several times faster than torch's default. The batched
-    env's ``prange`` over 16-64 envs gains nothing from a second thread while torch computes
+    env's 16-64 envs gain nothing from a second thread while torch computes
     (benchmarks/ppo_speed.py: the same env time, a third more CPU time), so numba is set to
     one thread for the process as well.
     """

@@ -51,9 +51,10 @@ class SharedControlVectorEnv(VectorEnv):
             ``gymnasium.make_vec`` rejects ``vector_kwargs`` for a vector entry point, so pass it
             as a keyword: ``make_vec(id, num_envs=8, vectorization_mode="vector_entry_point",
             autoreset_mode="SameStep")``.
-        parallel: True steps the envs on numba's threads (``NUMBA_NUM_THREADS``), False on the
-            calling thread. None (default): serial below PARALLEL_MIN_ENVS envs or without a
-            second usable core or numba thread; otherwise each step runs the way that has been
+        parallel: True steps the envs on several threads (as many as numba's thread count,
+            ``NUMBA_NUM_THREADS``, at most the usable cores; :mod:`shared_env.sim.threads`),
+            False on the calling thread. None (default): serial below PARALLEL_MIN_ENVS envs or
+            with one such thread; otherwise each step runs the way that has been
             faster lately, measured as the env runs (:class:`shared_env.sim.schedule.ThreadChoice`),
             so other processes on the cores do not stall it. Results are identical either way.
 

@@ -124,10 +124,38 @@ jit = _njit(cache=True, nogil=True, inline="always")
 #: it too would only multiply compile time.
 jit_entry = _njit(cache=True, nogil=True)
 
-#: Compile a batched kernel whose outer loop is ``numba.prange``.
-jit_parallel = _njit(cache=True, nogil=True, parallel=True)
 
-prange = numba.prange
+def _fetch_add_python(counter: Any, index: int, value: int) -> int:
+    old = int(counter[index])
+    counter[index] = old + value
+    return old
+
+
+def _make_fetch_add() -> Callable[..., int]:
+    from numba.core import cgutils, types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def fetch_add(typingctx, counter, index, value):
+        """Atomically add ``value`` to ``counter[index]`` (int64 array); returns the old value."""
+        signature = types.int64(counter, types.intp, types.int64)
+
+        def codegen(context, builder, sig, args):
+            array_type = sig.args[0]
+            array = context.make_array(array_type)(context, builder, args[0])
+            pointer = cgutils.get_item_pointer(context, builder, array_type, array, [args[1]])
+            return builder.atomic_rmw("add", pointer, args[2], "seq_cst")
+
+        return signature, codegen
+
+    return fetch_add
+
+
+#: ``fetch_add(counter, index, value)``: add ``value`` to the int64 ``counter[index]`` and return
+#: its previous value, atomically in compiled code (one ``lock xadd``), so threads running the
+#: same kernel can share out work without the GIL. With the JIT disabled it is a plain (not
+#: thread-safe) Python function, and batch steps then run on one thread.
+fetch_add = _fetch_add_python if numba.config.DISABLE_JIT else _make_fetch_add()
 
 
 def direct(function: Callable[..., Any], *example_args: Any) -> Callable[..., Any]:

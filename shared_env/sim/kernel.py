@@ -12,7 +12,8 @@ One control period of environment ``i`` (Ton, Kan & Mehta 2017, Sec. 2-3)::
     outcome     collision / success / out of bounds / time limit, reward terms, observation
 
 All state lives in preallocated arrays whose first axis is the environment index, so the single
-env (N = 1) and the vector env (a ``prange`` loop over N) run the same function. The arrays travel
+env (N = 1) and the vector env (:func:`batch_chunks` over N, on one thread or several) run the
+same function. The arrays travel
 together as one :data:`KernelArrays` tuple; their columns are the slots of
 :mod:`shared_env.sim.layout`.
 """
@@ -48,7 +49,7 @@ from shared_env.model.dynamics import (
 )
 from shared_env.model.field import wrap_angle
 from shared_env.model.goal import MAX_DEGREE
-from shared_env.sim.jit import jit, jit_entry, jit_parallel, prange
+from shared_env.sim.jit import fetch_add, jit, jit_entry
 from shared_env.sim.layout import (
     ABSENT_CLEARANCE,
     FILTER_OUTPUT_COLUMNS,
@@ -112,7 +113,7 @@ KernelArrays = namedtuple(
     ],
 )
 
-#: Autoreset modes of :func:`step_batch`.
+#: Autoreset modes of :func:`batch_chunks`.
 AUTORESET_NEXT_STEP = 0
 AUTORESET_SAME_STEP = 1
 
@@ -600,13 +601,9 @@ def copy_row(destination, source) -> None:
         destination[k] = source[k]
 
 
-@jit_entry
+@jit
 def batch_env(i: int, actions, mode: int, a) -> None:
-    """Env i's part of a batch step, with gymnasium's autoreset semantics (see step_batch).
-
-    It stays a call (not inlined): inlined into a ``prange`` body, numba 0.68 drops stores to
-    arrays reached through the :data:`KernelArrays` tuple.
-    """
+    """Env i's part of a batch step, with gymnasium's autoreset semantics (see batch_chunks)."""
     done = a.done
     status = a.status
     status[i] = STATUS_OK
@@ -624,30 +621,37 @@ def batch_env(i: int, actions, mode: int, a) -> None:
         status[i] = reset_episode(i, a)
 
 
-@jit_parallel
-def step_batch(actions, mode: int, a) -> None:
-    """One control period of every env, in parallel over numba's threads.
+@jit_entry
+def batch_chunks(counters, chunk: int, actions, mode: int, a) -> None:
+    """One control period of envs taken ``chunk`` at a time from a shared counter, with autoreset.
+
+    ``counters[0]`` is the first env not yet taken and ``counters[1]`` the number of envs
+    stepped; both start at 0. Each pass takes envs ``counters[0] .. + chunk - 1`` with an atomic
+    :func:`~shared_env.sim.jit.fetch_add` and steps them, until every env is taken. Called on one
+    thread it steps the whole batch; called at once on several threads (they share
+    ``counters``) each env is stepped exactly once, by whichever thread took it
+    (:mod:`shared_env.sim.threads`). Every env's step reads and writes only its own rows, so the
+    results do not depend on the threads.
 
     ``mode`` AUTORESET_NEXT_STEP: envs whose ``done`` flag is set are reset instead of stepped
     (their action is ignored, reward 0, not terminated). AUTORESET_SAME_STEP: envs that end
     within this step have their last observation, outputs and state copied to the ``final_*``
     arrays and are reset at once. On return ``done[i]`` says whether env i ended this step, and
     ``status[i]`` is the STATUS_* of any reset made.
+
+    The loop over envs sits inside this one compiled call, so the :data:`KernelArrays` tuple
+    (about 160 machine words, passed by value) is pushed once per env-step (to
+    :func:`step_env`) rather than twice.
     """
-    for i in prange(actions.shape[0]):
-        batch_env(i, actions, mode, a)
-
-
-@jit_entry
-def step_batch_serial(actions, mode: int, a) -> None:
-    """:func:`step_batch` on one thread: for small batches, and when other processes hold the
-    cores (waiting for a descheduled worker thread then costs more than the work).
-
-    It is a function of its own, not the same Python function compiled twice: numba's on-disk
-    cache is keyed by the Python function, so the two would load each other's machine code.
-    """
-    for i in range(actions.shape[0]):
-        batch_env(i, actions, mode, a)
+    n = actions.shape[0]
+    while True:
+        start = fetch_add(counters, 0, chunk)
+        if start >= n:
+            return
+        stop = min(n, start + chunk)
+        for i in range(start, stop):
+            batch_env(i, actions, mode, a)
+        fetch_add(counters, 1, stop - start)
 
 
 def allocate(n_envs: int, n_obstacles: int, history_length: int, k_obs: int) -> KernelArrays:

@@ -1,23 +1,22 @@
-"""Whether a batch step runs on one thread or on numba's threads, chosen from measured times.
+"""Whether a batch step runs on the calling thread or on several, chosen from measured times.
 
-The parallel kernel splits the envs evenly over numba's threads and waits for the slowest. On
-cores of its own that nearly halves a step on two cores; with one other CPU-bound process on
-the machine, a worker that the OS has descheduled holds the whole step for its time slice, and
-the parallel step became 10x slower than the serial one. :class:`ThreadChoice` therefore times
-every step and, now and then, a couple of steps of the other way, and keeps whichever has been
-faster; a way that slows down by SLOWDOWN is put on trial at once. Both ways give identical
-results (each env's step depends only on its own arrays), so the choice changes speed only.
+The parallel step (:mod:`shared_env.sim.threads`) shares the envs out in small chunks, so a
+worker thread that another process has pushed off its core holds up little; but waking the
+workers and splitting the batch still cost something, and on a busy machine one thread can be
+the faster way. :class:`ThreadChoice` therefore times every step and, now and then, a couple of
+steps of the other way, and keeps whichever has been faster; a way that slows down by SLOWDOWN
+is put on trial at once. Both ways give identical results (each env's step depends only on its
+own arrays), so the choice changes speed only.
 """
 
 from __future__ import annotations
 
-import os
 import time
 
-import numba
 import numpy as np
 
 from shared_env.sim.state import KernelState
+from shared_env.sim.threads import step_threads
 
 #: Batch size from which stepping on several threads can pay.
 PARALLEL_MIN_ENVS = 256
@@ -32,29 +31,19 @@ SMOOTHING = 0.2
 SLOWDOWN = 1.5
 
 
-def usable_cores() -> int:
-    """Cores this process may run on (its CPU affinity), else the machine's count."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
-
-
 class ThreadChoice:
     """Steps a :class:`KernelState` serially or in parallel.
 
     Args:
         n_envs: batch size.
         parallel: True or False fixes the choice; None (default) chooses: serial below
-            PARALLEL_MIN_ENVS envs, with one numba thread or with one usable core, else by the
+            PARALLEL_MIN_ENVS envs or when :func:`~shared_env.sim.threads.step_threads` is 1, else by the
             measured step times as described in the module docstring.
     """
 
     def __init__(self, n_envs: int, parallel: bool | None = None) -> None:
         self.fixed = parallel is not None
-        eligible = (
-            n_envs >= PARALLEL_MIN_ENVS and numba.get_num_threads() > 1 and usable_cores() > 1
-        )
+        eligible = n_envs >= PARALLEL_MIN_ENVS and step_threads() > 1
         self.adaptive = parallel is None and eligible
         #: The way the next step runs.
         self.parallel = bool(parallel) if parallel is not None else False

@@ -33,6 +33,7 @@ from shared_env.sim.layout import (
     S,
     make_params,
 )
+from shared_env.sim.threads import CHUNK, new_counters, step_pool, step_threads
 
 _ZONE_ARRAY = np.array(ZONE_NAMES)
 _ZONE_CODES = {name: code for code, name in enumerate(ZONE_NAMES)}
@@ -162,6 +163,15 @@ class KernelState:
             entry = self._entries[function] = direct(function, *args)
         return entry(*args)
 
+    def _batch_entry(self, actions: np.ndarray, mode: int) -> Any:
+        """The compiled :func:`kernel.batch_chunks` for these arrays (see :meth:`call`)."""
+        entry = self._entries.get(K.batch_chunks)
+        if entry is None:
+            entry = self._entries[K.batch_chunks] = direct(
+                K.batch_chunks, new_counters(), self.n_envs, actions, mode, self.arrays
+            )
+        return entry
+
     def robot_state(self, i: int, measured: bool = True) -> RobotState:
         """The pose a filter sees (measured, or the true pose at reset)."""
         f = self.fstate[i]
@@ -188,16 +198,28 @@ class KernelState:
         K.advance(i, u_h, omega, self.arrays)
 
     def step_all(self, actions: np.ndarray, same_step: bool, parallel: bool = False) -> None:
-        """One control period of every env with autoreset (see :func:`kernel.step_batch`).
+        """One control period of every env with autoreset (see :func:`kernel.batch_chunks`).
 
         On return ``self.done[i]`` says whether env i ended this step; with ``same_step`` its
         last observation, outputs and state are in ``final_obs``, ``final_outputs`` and
-        ``final_fstate`` and it has been reset. ``parallel`` spreads the envs over numba's threads.
+        ``final_fstate`` and it has been reset. ``parallel`` spreads the envs over
+        :func:`~shared_env.sim.threads.step_threads` threads (:mod:`shared_env.sim.threads`).
         """
         mode = K.AUTORESET_SAME_STEP if same_step else K.AUTORESET_NEXT_STEP
         if self.compiled:
-            step = K.step_batch if parallel else K.step_batch_serial
-            self.call(step, np.ascontiguousarray(actions, dtype=np.float64), mode, self.arrays)
+            actions = np.ascontiguousarray(actions, dtype=np.float64)
+            arrays = self.arrays
+            entry = self._batch_entry(actions, mode)
+            threads = step_threads() if parallel else 1
+            if threads > 1 and self.n_envs > CHUNK:
+
+                def call(counters: np.ndarray) -> None:
+                    entry(counters, CHUNK, actions, mode, arrays)
+
+                if step_pool(threads).run(call, self.n_envs):
+                    threads = 0
+            if threads:
+                entry(new_counters(), self.n_envs, actions, mode, arrays)
             if np.count_nonzero(self.status):
                 for i in np.flatnonzero(self.status):
                     raise_for_status(int(self.status[i]), self.scenarios[i], self.spec[i])

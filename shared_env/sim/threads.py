@@ -1,0 +1,138 @@
+"""Run a batch step on several threads that share out the envs as they come free.
+
+The batch kernel (:func:`shared_env.sim.kernel.batch_chunks`) takes envs a chunk at a time from
+a shared counter with an atomic add and releases the GIL, and every env's step touches only its
+own rows. :class:`StepPool` keeps ``threads - 1`` worker threads; a step wakes them and calls
+the kernel on the calling thread too, so each thread keeps taking chunks until none is left,
+with no Python (and no GIL) between chunks. The caller then waits only for the chunks already
+taken: a worker that the OS has descheduled (another process holds its core) delays the step by
+at most the chunk it holds, and a worker that wakes late finds nothing left, where a loop split
+evenly over the threads waited for the slowest thread's whole share (which made numba's
+``prange`` 10x slower than one thread on a busy machine). Results do not depend on which thread
+steps an env.
+
+One pool per thread count is made on first use and shared by every vector env of the process
+(a forked child makes its own); a step that finds the pool busy (another Python thread is
+stepping another env through it) runs on the calling thread instead.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import numba
+import numpy as np
+
+#: Envs taken per atomic add: small enough that a stalled thread holds little, large enough
+#: that envs of different threads rarely share a cache line.
+CHUNK = 32
+
+#: ``run(counters)`` calls the batch kernel with the step's shared counters.
+KernelCall = Callable[[np.ndarray], Any]
+
+
+def usable_cores() -> int:
+    """Cores this process may run on (its CPU affinity), else the machine's count."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def step_threads() -> int:
+    """Threads a parallel batch step uses: numba's thread count (``NUMBA_NUM_THREADS``, or
+    ``numba.set_num_threads`` in this thread), at most the usable cores; 1 with the JIT
+    disabled (the pure-Python kernel is not thread-safe)."""
+    if numba.config.DISABLE_JIT:
+        return 1
+    return max(1, min(numba.get_num_threads(), usable_cores()))
+
+
+def new_counters() -> np.ndarray:
+    """The counters one batch step shares between threads: [next env to take, envs stepped]."""
+    return np.zeros(2, dtype=np.int64)
+
+
+class _Job:
+    """One batch step: the kernel call, its counters and a signal once every env is stepped."""
+
+    def __init__(self, call: KernelCall, n_envs: int) -> None:
+        self.call = call
+        self.n_envs = n_envs
+        self.counters = new_counters()
+        self.all_done = threading.Event()
+        self.error: BaseException | None = None
+
+    def work(self) -> None:
+        try:
+            self.call(self.counters)
+        except BaseException as error:  # noqa: BLE001 - re-raised on the stepping thread
+            self.error = error
+            self.all_done.set()
+            return
+        if self.counters[1] >= self.n_envs:
+            self.all_done.set()
+
+
+class StepPool:
+    """``threads - 1`` daemon worker threads plus the calling thread (see the module docstring)."""
+
+    def __init__(self, threads: int) -> None:
+        if threads < 2:
+            raise ValueError(f"threads={threads!r} is invalid: a pool needs at least 2")
+        self.threads = threads
+        self._job: _Job | None = None
+        self._wake = [threading.Semaphore(0) for _ in range(threads - 1)]
+        self._busy = threading.Lock()
+        for index, wake in enumerate(self._wake):
+            name = f"shared_env-step-{index + 1}"
+            threading.Thread(target=self._serve, args=(wake,), name=name, daemon=True).start()
+
+    def _serve(self, wake: threading.Semaphore) -> None:
+        while True:
+            wake.acquire()
+            job = self._job
+            if job is not None:
+                job.work()
+
+    def run(self, call: KernelCall, n_envs: int) -> bool:
+        """Step ``n_envs`` envs through ``call`` on the pool's threads.
+
+        Returns False, having done nothing, when the pool is in use by another thread.
+        """
+        if not self._busy.acquire(blocking=False):
+            return False
+        try:
+            job = _Job(call, n_envs)
+            self._job = job
+            for wake in self._wake:
+                wake.release()
+            job.work()
+            job.all_done.wait()
+            self._job = None
+            if job.error is not None:
+                raise job.error
+            return True
+        finally:
+            self._busy.release()
+
+
+_pools: dict[int, StepPool] = {}
+_pools_pid = os.getpid()
+_pools_lock = threading.Lock()
+
+
+def step_pool(threads: int) -> StepPool:
+    """The process's pool of ``threads`` threads (made on first use; a forked child's own)."""
+    global _pools_pid
+    with _pools_lock:
+        if os.getpid() != _pools_pid:  # threads do not survive a fork
+            _pools.clear()
+            _pools_pid = os.getpid()
+        pool = _pools.get(threads)
+        if pool is None:
+            pool = _pools[threads] = StepPool(threads)
+        return pool

@@ -1,0 +1,165 @@
+"""The parallel batch step: threads share out the envs and the results do not depend on them."""
+
+from __future__ import annotations
+
+import multiprocessing
+import threading
+
+import numba
+import numpy as np
+import pytest
+
+from shared_env import SharedControlVectorEnv
+from shared_env.sim import kernel as K
+from shared_env.sim import threads as T
+from shared_env.sim.jit import fetch_add
+
+pytestmark = pytest.mark.skipif(
+    numba.config.DISABLE_JIT, reason="the pure-Python kernel always runs on one thread"
+)
+
+
+def rollout(num_envs: int, parallel: bool, mode: str, steps: int = 120) -> list[np.ndarray]:
+    """Observations, rewards and flags of every step; episodes end often (random scenario)."""
+    vec = SharedControlVectorEnv(
+        num_envs=num_envs,
+        scenario="random",
+        autoreset_mode=mode,
+        parallel=parallel,
+        config={"guarantees": "ignore", "max_steps": 40},
+    )
+    actions = np.random.default_rng(5).uniform(-1, 1, (steps, num_envs, 1))
+    frames = [vec.reset(seed=11)[0]]
+    for a in actions:
+        obs, reward, terminated, truncated, info = vec.step(a)
+        frames += [obs, reward, terminated, truncated, np.asarray(info["omega"])]
+        if "final_obs" in info:
+            ended = np.flatnonzero(info["_final_obs"])
+            frames.append(np.stack([info["final_obs"][i] for i in ended]))
+    return frames
+
+
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
+def test_threads_and_one_thread_give_identical_steps(mode):
+    num_envs = 7 * T.CHUNK + 5  # chunks of every size, the last one short
+    serial = rollout(num_envs, False, mode)
+    parallel = rollout(num_envs, True, mode)
+    assert len(serial) == len(parallel)
+    for a, b in zip(serial, parallel, strict=True):
+        assert np.array_equal(a, b)
+
+
+def test_every_env_is_stepped_once_when_threads_share_the_counters():
+    config = {"guarantees": "ignore", "max_steps": 30}
+    shared, alone = (SharedControlVectorEnv(400, scenario="random", config=config) for _ in "ab")
+    shared.reset(seed=0)
+    alone.reset(seed=0)
+    state = shared.state
+    actions = np.random.default_rng(2).uniform(-1, 1, 400)
+    entry = state._batch_entry(actions, K.AUTORESET_NEXT_STEP)
+    for _ in range(60):
+        counters = T.new_counters()
+        workers = [
+            threading.Thread(target=entry, args=(counters, 3, actions, 0, state.arrays))
+            for _ in range(3)
+        ]
+        for worker in workers:
+            worker.start()
+        entry(counters, 3, actions, 0, state.arrays)
+        for worker in workers:
+            worker.join()
+        assert counters[0] >= 400 and counters[1] == 400
+        alone.state.step_all(actions, False, parallel=False)
+        assert np.array_equal(state.fstate, alone.state.fstate, equal_nan=True)
+        assert np.array_equal(state.obs, alone.state.obs)
+        assert np.array_equal(state.done, alone.state.done)
+
+
+@numba.njit(nogil=True)
+def _take_tickets(counter, tickets):
+    for k in range(tickets.shape[0]):
+        tickets[k] = fetch_add(counter, 0, 1)
+
+
+def test_fetch_add_hands_out_each_ticket_once_across_threads():
+    _take_tickets(np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64))  # compile first
+    for _ in range(5):
+        counter = np.zeros(1, dtype=np.int64)
+        tickets = [np.zeros(2_000_000, dtype=np.int64) for _ in range(4)]
+        workers = [threading.Thread(target=_take_tickets, args=(counter, t)) for t in tickets]
+        for worker in workers:
+            worker.start()
+        for worker in workers:
+            worker.join()
+        every = np.concatenate(tickets)
+        assert counter[0] == every.size
+        assert np.array_equal(np.sort(every), np.arange(every.size))
+        if any(np.any(np.diff(t) != 1) for t in tickets):
+            return  # the threads did take turns on the counter
+    pytest.skip("the threads never overlapped, so the check was not exercised")
+
+
+def test_an_error_in_a_step_reaches_the_caller_and_the_pool_recovers():
+    pool = T.step_pool(2)
+
+    def failing(counters):
+        raise RuntimeError("kernel failed")
+
+    with pytest.raises(RuntimeError, match="kernel failed"):
+        pool.run(failing, 100)
+    done = []
+
+    def counting(counters):
+        counters[1] = 100
+        done.append(threading.current_thread().name)
+
+    assert pool.run(counting, 100)
+    assert done
+
+
+def test_a_busy_pool_declines_and_the_step_runs_on_the_calling_thread():
+    pool = T.step_pool(2)
+    entered = threading.Event()
+    release = threading.Event()
+
+    def hold(counters):
+        entered.set()
+        release.wait(10)
+        counters[1] = 1
+
+    holder = threading.Thread(target=pool.run, args=(hold, 1))
+    holder.start()
+    try:
+        assert entered.wait(10)
+        assert pool.run(lambda counters: None, 1) is False
+        vec = SharedControlVectorEnv(num_envs=300, parallel=True, config={"guarantees": "ignore"})
+        obs, *_ = vec.reset(seed=1)
+        stepped, *_ = vec.step(np.zeros((300, 1)))  # falls back to one thread, no deadlock
+        assert np.isfinite(stepped).all() and not np.array_equal(obs, stepped)
+    finally:
+        release.set()
+        holder.join()
+
+
+def _child_step(queue):
+    queue.put(rollout(3 * T.CHUNK, True, "NextStep", steps=30)[-5])
+
+
+def test_a_forked_child_steps_on_threads_of_its_own():
+    rollout(3 * T.CHUNK, True, "NextStep", steps=2)  # the parent's pool exists
+    if "fork" not in multiprocessing.get_all_start_methods():
+        pytest.skip("no fork on this platform")
+    context = multiprocessing.get_context("fork")
+    queue = context.Queue()
+    child = context.Process(target=_child_step, args=(queue,))
+    child.start()
+    got = queue.get(timeout=120)
+    child.join(60)
+    assert child.exitcode == 0
+    assert np.array_equal(got, rollout(3 * T.CHUNK, False, "NextStep", steps=30)[-5])
+
+
+def test_pools_need_two_threads_and_respect_numba_thread_count():
+    with pytest.raises(ValueError, match="threads=1"):
+        T.StepPool(1)
+    assert 1 <= T.step_threads() <= T.usable_cores()
