@@ -37,8 +37,8 @@ class ThreadChoice:
     Args:
         n_envs: batch size.
         parallel: True or False fixes the choice; None (default) chooses: serial below
-            PARALLEL_MIN_ENVS envs or when :func:`~shared_env.sim.threads.step_threads` is 1, else by the
-            measured step times as described in the module docstring.
+            PARALLEL_MIN_ENVS envs or when :func:`~shared_env.sim.threads.step_threads` is 1,
+            else by the measured step times as described in the module docstring.
     """
 
     def __init__(self, n_envs: int, parallel: bool | None = None) -> None:

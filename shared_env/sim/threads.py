@@ -26,9 +26,18 @@ from typing import Any
 import numba
 import numpy as np
 
+from shared_env.sim.jit import fetch_add, jit_entry
+
 #: Envs taken per atomic add: small enough that a stalled thread holds little, large enough
 #: that envs of different threads rarely share a cache line.
 CHUNK = 32
+
+#: Polls of a shared counter before a thread goes to sleep on it: a worker waits this long for
+#: the next step (about 0.3 ms here), and the stepping thread for the last chunks (about 1.5 ms).
+#: Waking a sleeping thread took 50-100 us on these virtual machines, a third of a step at
+#: N = 1024; polling is done in compiled code, without the GIL.
+WORKER_POLLS = 40_000
+CALLER_POLLS = 200_000
 
 #: ``run(counters)`` calls the batch kernel with the step's shared counters.
 KernelCall = Callable[[np.ndarray], Any]
@@ -49,6 +58,15 @@ def step_threads() -> int:
     if numba.config.DISABLE_JIT:
         return 1
     return max(1, min(numba.get_num_threads(), usable_cores()))
+
+
+@jit_entry
+def poll_until(counters, index: int, target: int, polls: int) -> bool:
+    """Whether ``counters[index]`` reaches ``target`` within ``polls`` atomic reads (no GIL)."""
+    for _ in range(polls):  # noqa: SIM110 - a loop numba compiles
+        if fetch_add(counters, index, 0) >= target:
+            return True
+    return False
 
 
 def new_counters() -> np.ndarray:
@@ -78,22 +96,36 @@ class _Job:
 
 
 class StepPool:
-    """``threads - 1`` daemon worker threads plus the calling thread (see the module docstring)."""
+    """``threads - 1`` daemon worker threads plus the calling thread (see the module docstring).
+
+    A step bumps the pool's generation counter; a worker polls it for WORKER_POLLS reads after
+    its last step and then sleeps on its semaphore, which the next step releases only for
+    workers that said they sleep. The stepping thread, once no chunk is left, polls for the
+    chunks still being stepped before it sleeps on the step's event.
+    """
 
     def __init__(self, threads: int) -> None:
         if threads < 2:
             raise ValueError(f"threads={threads!r} is invalid: a pool needs at least 2")
         self.threads = threads
         self._job: _Job | None = None
+        self._generation = np.zeros(1, dtype=np.int64)
+        self._sleeping = [False] * (threads - 1)
         self._wake = [threading.Semaphore(0) for _ in range(threads - 1)]
         self._busy = threading.Lock()
-        for index, wake in enumerate(self._wake):
+        for index in range(threads - 1):
             name = f"shared_env-step-{index + 1}"
-            threading.Thread(target=self._serve, args=(wake,), name=name, daemon=True).start()
+            threading.Thread(target=self._serve, args=(index,), name=name, daemon=True).start()
 
-    def _serve(self, wake: threading.Semaphore) -> None:
+    def _serve(self, index: int) -> None:
+        seen = 0
         while True:
-            wake.acquire()
+            if not poll_until(self._generation, 0, seen + 1, WORKER_POLLS):
+                self._sleeping[index] = True
+                if self._generation[0] <= seen:
+                    self._wake[index].acquire()
+                self._sleeping[index] = False
+            seen = int(self._generation[0])
             job = self._job
             if job is not None:
                 job.work()
@@ -108,10 +140,13 @@ class StepPool:
         try:
             job = _Job(call, n_envs)
             self._job = job
-            for wake in self._wake:
-                wake.release()
+            self._generation[0] += 1
+            for index, sleeping in enumerate(self._sleeping):
+                if sleeping:
+                    self._wake[index].release()
             job.work()
-            job.all_done.wait()
+            if job.error is None and not poll_until(job.counters, 1, n_envs, CALLER_POLLS):
+                job.all_done.wait()
             self._job = None
             if job.error is not None:
                 raise job.error
