@@ -51,6 +51,7 @@ from shared_env.env import SharedControlEnv
 from shared_env.filters import SafetyFilter
 from shared_env.scenarios import Episode, Scenario
 from shared_env.sim.actions import validate_actions
+from shared_env.sim.layout import O
 from shared_env.sim.state import KernelState
 from shared_env.vector import SharedControlVectorEnv
 
@@ -153,20 +154,20 @@ class SB3VecEnv(VecEnv):
         self._actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 1)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
-        actions = np.minimum(np.maximum(self._actions, -1.0), 1.0)
+        actions = self._actions  # the kernel clips them to [-1, 1]
         penalty = None
         if self.naturalness > 0 and self._obs is not None:
             reference = np.asarray(
                 self.reference.act_batch(self._obs.astype(np.float64), self._info)
             )
-            gap = actions[:, 0] - np.clip(reference, -1.0, 1.0)
+            gap = np.clip(actions[:, 0], -1.0, 1.0) - np.clip(reference, -1.0, 1.0)
             penalty = self.naturalness * gap * gap * self.dt
         if self.env.reward_fn is None:
             obs, rewards, terminated, truncated, final_rows = self._step_kernel(actions)
         else:
             obs, rewards, terminated, truncated, info = self.env.step(actions)
             final_rows = self.env.state.final_outputs
-        rewards = rewards.astype(np.float32)
+        rewards = rewards.astype(np.float32, copy=False)
         if penalty is not None:
             rewards -= penalty.astype(np.float32)
         dones = terminated | truncated
@@ -212,9 +213,9 @@ class SB3VecEnv(VecEnv):
         rows = state.ended_rows()
         return (
             state.obs.copy(),
-            state.column("reward", rows),
-            state.column("terminated", rows),
-            state.column("truncated", rows),
+            rows[:, O.REWARD].astype(np.float32),
+            rows[:, O.TERMINATED] != 0.0,
+            rows[:, O.TRUNCATED] != 0.0,
             state.final_outputs,
         )
 

@@ -56,6 +56,16 @@ def validate_action(action: Any) -> float:
 def validate_actions(actions: Any, n_envs: int) -> np.ndarray:
     """Batched actions as float64 (N,); ValueError naming the entry if not real, finite or of
     shape (N,) / (N, 1)."""
+    if (
+        type(actions) is np.ndarray
+        and actions.dtype.kind == "f"
+        and actions.shape in ((n_envs,), (n_envs, 1))
+    ):
+        # The common case, checked with one reduction: the sum of finite values is finite
+        # unless it overflows, and then the full check below finds nothing to report.
+        array = actions.astype(np.float64, copy=False).reshape(n_envs)
+        if math.isfinite(array.sum()):
+            return array
     array = _numeric_array(actions, "actions").astype(np.float64, copy=False)
     if array.shape not in ((n_envs,), (n_envs, 1)):
         raise ValueError(f"actions shape {array.shape} is invalid: expected ({n_envs}, 1)")
