@@ -50,8 +50,8 @@ from shared_env.config import EnvConfig
 from shared_env.env import SharedControlEnv
 from shared_env.filters import SafetyFilter
 from shared_env.scenarios import Episode, Scenario
+from shared_env.sim import kernel as K
 from shared_env.sim.actions import validate_actions
-from shared_env.sim.layout import O
 from shared_env.sim.state import KernelState
 from shared_env.vector import SharedControlVectorEnv
 
@@ -210,14 +210,13 @@ class SB3VecEnv(VecEnv):
         computes for observations, rewards and flags."""
         state = self.env.state
         self.env.threads.step(state, validate_actions(actions, self.num_envs), True)
-        rows = state.ended_rows()
-        return (
-            state.obs.copy(),
-            rows[:, O.REWARD].astype(np.float32),
-            rows[:, O.TERMINATED] != 0.0,
-            rows[:, O.TRUNCATED] != 0.0,
-            state.final_outputs,
-        )
+        n = self.num_envs
+        obs = np.empty_like(state.obs)
+        rewards = np.empty(n, dtype=np.float32)
+        terminated = np.empty(n, dtype=bool)
+        truncated = np.empty(n, dtype=bool)
+        state.call(K.gather_same_step, state.arrays, obs, rewards, terminated, truncated)
+        return obs, rewards, terminated, truncated, state.final_outputs
 
     def close(self) -> None:
         for renderer in self._renderers:

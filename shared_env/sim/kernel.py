@@ -654,6 +654,20 @@ def batch_chunks(counters, chunk: int, actions, mode: int, a) -> None:
         fetch_add(counters, 1, stop - start)
 
 
+@jit_entry
+def gather_same_step(a, obs, rewards, terminated, truncated) -> None:
+    """After a SAME_STEP batch: each env's observation (after any reset), and the reward and
+    flags of the step it made (its ended episode's for the envs that ended), into the given
+    arrays (N, d) float32, (N,) float32 and two (N,) bool; one compiled pass instead of a NumPy
+    call per array, for callers that step small batches often (the SB3 adapter)."""
+    for i in range(a.done.shape[0]):
+        rows = a.final_outputs if a.done[i] != 0 else a.outputs
+        rewards[i] = rows[i, O.REWARD]
+        terminated[i] = rows[i, O.TERMINATED] != 0.0
+        truncated[i] = rows[i, O.TRUNCATED] != 0.0
+        copy_row(obs[i], a.obs[i])
+
+
 def allocate(n_envs: int, n_obstacles: int, history_length: int, k_obs: int) -> KernelArrays:
     """Preallocated arrays for ``n_envs`` environments with up to ``n_obstacles`` each."""
     n_obstacles = max(n_obstacles, 1)
