@@ -8,6 +8,7 @@ stable-baselines3's ``predict`` does, and return actions of shape (1,) or (N, 1)
 from __future__ import annotations
 
 import zlib
+from collections.abc import Iterator, Mapping
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -48,9 +49,9 @@ class BaseOperator:
         single = obs.ndim == 1
         batch_obs = obs[None, :] if single else obs
         batch_info = batch_info_of(info, single, batch_obs.shape[0])
-        actions = np.clip(
-            np.asarray(self.act_batch(batch_obs, batch_info), dtype=np.float64), -1, 1
-        )
+        actions = np.asarray(self.act_batch(batch_obs, batch_info), dtype=np.float64)
+        # np.clip's wrappers cost several microseconds per call; NaN passes through either way.
+        actions = np.minimum(np.maximum(actions, -1.0), 1.0)
         actions = actions.reshape(-1, 1).astype(np.float32)
         return actions[0] if single else actions
 
@@ -175,18 +176,45 @@ def check_range(name: str, value: float, low: float, high: float) -> float:
     return float(value)
 
 
-def batch_info_of(info: dict[str, Any] | None, single: bool, n: int) -> dict[str, Any]:
-    """Info as arrays of length n (single-env info values are wrapped)."""
+class SingleEnvInfo(Mapping):
+    """A single env's info dict seen as a batch of one: each value as an array of length 1,
+    made when the key is first read (operators read a few keys of some thirty); nested dicts
+    (``reward_terms``) are left out, and None becomes ``[[nan, nan]]`` (a missing goal point)."""
+
+    __slots__ = ("_info", "_built")
+
+    def __init__(self, info: Mapping[str, Any]) -> None:
+        self._info = info
+        self._built: dict[str, Any] = {}
+
+    def __getitem__(self, key: str) -> Any:
+        built = self._built.get(key, _MISSING)
+        if built is not _MISSING:
+            return built
+        value = self._info[key]
+        if isinstance(value, dict):
+            raise KeyError(key)
+        built = np.asarray([value]) if value is not None else np.full((1, 2), np.nan)
+        self._built[key] = built
+        return built
+
+    def __iter__(self) -> Iterator[str]:
+        return (key for key, value in self._info.items() if not isinstance(value, dict))
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
+
+
+_MISSING = object()
+
+
+def batch_info_of(info: Mapping[str, Any] | None, single: bool, n: int) -> Mapping[str, Any]:
+    """Info as arrays of length n (a single env's values wrapped, see :class:`SingleEnvInfo`)."""
     if not info:
         return {}
     if not single:
         return info
-    out: dict[str, Any] = {}
-    for key, value in info.items():
-        if isinstance(value, dict):
-            continue
-        out[key] = np.asarray([value]) if value is not None else np.full((1, 2), np.nan)
-    return out
+    return SingleEnvInfo(info)
 
 
 def obstacle_slot(obs: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

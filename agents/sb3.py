@@ -163,18 +163,19 @@ class SB3VecEnv(VecEnv):
             gap = np.clip(actions[:, 0], -1.0, 1.0) - np.clip(reference, -1.0, 1.0)
             penalty = self.naturalness * gap * gap * self.dt
         if self.env.reward_fn is None:
-            obs, rewards, terminated, truncated, final_rows = self._step_kernel(actions)
+            obs, rewards, terminated, truncated, dones, ended = self._step_kernel(actions)
         else:
             obs, rewards, terminated, truncated, info = self.env.step(actions)
-            final_rows = self.env.state.final_outputs
-        rewards = rewards.astype(np.float32, copy=False)
+            rewards = rewards.astype(np.float32)
+            dones = terminated | truncated
+            ended = int(np.count_nonzero(dones))
+        final_rows = self.env.state.final_outputs
         if penalty is not None:
             rewards -= penalty.astype(np.float32)
-        dones = terminated | truncated
         self._returns += rewards
         self._lengths += 1
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        if dones.any():
+        if ended:
             final_success = self.env.state.column("success", final_rows)
             final_collision = self.env.state.column("collision", final_rows)
             elapsed = round(time.perf_counter() - self._start_time, 6)
@@ -204,10 +205,11 @@ class SB3VecEnv(VecEnv):
 
     def _step_kernel(
         self, actions: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
         """One SAME_STEP period straight on the kernel state, without building the vector
-        env's info dict (SB3 needs none of it): what :meth:`SharedControlVectorEnv.step`
-        computes for observations, rewards and flags."""
+        env's info dict (SB3 needs none of it): observations, rewards (float32), terminated,
+        truncated and done flags as :meth:`SharedControlVectorEnv.step` computes them, and
+        the number of envs that ended."""
         state = self.env.state
         self.env.threads.step(state, validate_actions(actions, self.num_envs), True)
         n = self.num_envs
@@ -215,8 +217,11 @@ class SB3VecEnv(VecEnv):
         rewards = np.empty(n, dtype=np.float32)
         terminated = np.empty(n, dtype=bool)
         truncated = np.empty(n, dtype=bool)
-        state.call(K.gather_same_step, state.arrays, obs, rewards, terminated, truncated)
-        return obs, rewards, terminated, truncated, state.final_outputs
+        dones = np.empty(n, dtype=bool)
+        ended = state.call(
+            K.gather_same_step, state.arrays, obs, rewards, terminated, truncated, dones
+        )
+        return obs, rewards, terminated, truncated, dones, ended
 
     def close(self) -> None:
         for renderer in self._renderers:

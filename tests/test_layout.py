@@ -82,6 +82,17 @@ def test_observation_spec_matches_the_env(k):
     assert ObservationSpec.of(obs[None, :]).k_obstacles == k
 
 
+def test_observation_spec_of_shares_one_instance_per_length():
+    first = ObservationSpec.of(np.zeros(18))
+    assert ObservationSpec.of(np.zeros((4, 18))) is first
+    assert first.k_obstacles == 3 and ObservationSpec.of(np.zeros(12)).k_obstacles == 1
+
+    class Named(ObservationSpec):
+        pass
+
+    assert type(Named.of(np.zeros(18))) is Named  # a subclass gets instances of its own
+
+
 def test_observation_spec_rejects_a_foreign_length():
     with pytest.raises(ValueError, match="observation length 5"):
         ObservationSpec.of(np.zeros(5))

@@ -244,3 +244,21 @@ def test_operator_specs_carry_keyword_arguments():
             make_operator(bad)
     with pytest.raises(ValueError, match="'tau' is given in the spec and as a keyword"):
         make_operator("delayed(tau=0.3)", tau=0.2)
+
+
+def test_a_single_env_info_is_read_as_a_batch_of_one():
+    from agents.base import SingleEnvInfo, batch_info_of
+
+    info = {"t": 0.5, "zone": "safe", "goal_point": None, "reward_terms": {"progress": 1.0}}
+    batch = batch_info_of(info, True, 1)
+    assert isinstance(batch, SingleEnvInfo)
+    assert np.array_equal(batch["t"], [0.5]) and batch["t"] is batch["t"]
+    assert batch["zone"].tolist() == ["safe"]
+    assert batch["goal_point"].shape == (1, 2) and np.isnan(batch["goal_point"]).all()
+    assert "reward_terms" not in batch and sorted(batch) == ["goal_point", "t", "zone"]
+    assert len(batch) == 3 and batch.get("missing") is None and "t" in batch
+    with pytest.raises(KeyError):
+        batch["reward_terms"]
+    vector_info = {"t": np.zeros(4)}
+    assert batch_info_of(vector_info, False, 4) is vector_info
+    assert batch_info_of(None, True, 1) == {}

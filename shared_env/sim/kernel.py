@@ -655,17 +655,23 @@ def batch_chunks(counters, chunk: int, actions, mode: int, a) -> None:
 
 
 @jit_entry
-def gather_same_step(a, obs, rewards, terminated, truncated) -> None:
+def gather_same_step(a, obs, rewards, terminated, truncated, dones) -> int:
     """After a SAME_STEP batch: each env's observation (after any reset), and the reward and
     flags of the step it made (its ended episode's for the envs that ended), into the given
-    arrays (N, d) float32, (N,) float32 and two (N,) bool; one compiled pass instead of a NumPy
+    arrays (N, d) float32, (N,) float32 and three (N,) bool (``dones``: terminated or
+    truncated); returns the number of envs that ended. One compiled pass instead of a NumPy
     call per array, for callers that step small batches often (the SB3 adapter)."""
+    ended = 0
     for i in range(a.done.shape[0]):
-        rows = a.final_outputs if a.done[i] != 0 else a.outputs
+        done = a.done[i] != 0
+        rows = a.final_outputs if done else a.outputs
         rewards[i] = rows[i, O.REWARD]
         terminated[i] = rows[i, O.TERMINATED] != 0.0
         truncated[i] = rows[i, O.TRUNCATED] != 0.0
+        dones[i] = done
+        ended += 1 if done else 0
         copy_row(obs[i], a.obs[i])
+    return ended
 
 
 def allocate(n_envs: int, n_obstacles: int, history_length: int, k_obs: int) -> KernelArrays:

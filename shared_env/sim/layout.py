@@ -530,12 +530,18 @@ class ObservationSpec:
 
     @classmethod
     def of(cls, obs: np.ndarray) -> ObservationSpec:
-        """The spec of an observation (d,) or a batch (N, d), from its length."""
+        """The spec of an observation (d,) or a batch (N, d), from its length (one shared
+        instance per length: operators ask for it several times per step)."""
         size = np.shape(obs)[-1]
-        k, rest = divmod(size - OBS_HEAD - OBS_TAIL, OBS_PER_OBSTACLE)
-        if k < 0 or rest:
-            raise ValueError(f"observation length {size} is invalid for SharedControl-v1")
-        return cls(k)
+        spec = _SPECS_BY_SIZE.get(size)
+        if spec is None or type(spec) is not cls:
+            k, rest = divmod(size - OBS_HEAD - OBS_TAIL, OBS_PER_OBSTACLE)
+            if k < 0 or rest:
+                raise ValueError(f"observation length {size} is invalid for SharedControl-v1")
+            spec = cls(k)
+            if cls is ObservationSpec:
+                _SPECS_BY_SIZE[size] = spec
+        return spec
 
     def obstacle(self, k: int) -> int:
         """Index of the k-th obstacle triple's first entry (its clearance)."""
@@ -561,3 +567,7 @@ class ObservationSpec:
 
     def __repr__(self) -> str:
         return f"ObservationSpec(k_obstacles={self.k_obstacles})"
+
+
+#: ObservationSpec.of's instances, by observation length.
+_SPECS_BY_SIZE: dict[int, ObservationSpec] = {}
