@@ -230,3 +230,22 @@ def test_train_with_a_network_size_then_evaluate_and_rollout_the_model(tmp_path,
     argv = ["rollout", "--model", str(models / "tiny.zip"), "--episodes", "1"]
     assert cli.main([*argv, *SMALL, "--out", str(rollout)]) == 0
     assert json.loads((rollout / "config.json").read_text())["model"] == str(models / "tiny.zip")
+
+
+def test_guarantee_warnings_of_a_command_are_one_note_each(capsys):
+    import warnings
+
+    from shared_env import GuaranteeWarning
+
+    with warnings.catch_warnings(record=True) as shown_as_usual:
+        warnings.simplefilter("always")
+        with common.guarantee_notes():
+            for _ in range(3):
+                warnings.warn("Eq. (28) fails", GuaranteeWarning, stacklevel=1)
+            warnings.warn("something else", UserWarning, stacklevel=1)
+            with pytest.warns(GuaranteeWarning):
+                warnings.warn("recorded", GuaranteeWarning, stacklevel=1)
+        warnings.warn("after the block", GuaranteeWarning, stacklevel=1)
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["note: Eq. (28) fails"]
+    assert [str(w.message) for w in shown_as_usual] == ["something else", "after the block"]

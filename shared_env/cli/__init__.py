@@ -12,7 +12,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from shared_env.cli.common import EXTRA_OF_MODULE, MissingExtra
+from shared_env.cli.common import EXTRA_OF_MODULE, MissingExtra, guarantee_notes
 
 PROG = "shared-env"
 
@@ -68,7 +68,8 @@ def run_command(command: str, argv: Sequence[str]) -> int:
         )
         return 1
     try:
-        return int(module.main(list(argv)) or 0)
+        with guarantee_notes():
+            return int(module.main(list(argv)) or 0)
     except ModuleNotFoundError as error:
         raise _missing(label, error) from None
 

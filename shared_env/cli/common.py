@@ -8,8 +8,12 @@ before anything is computed.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.util
 import math
+import sys
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from typing import NoReturn
 
@@ -54,6 +58,33 @@ def require(command: str, *modules: str) -> None:
     missing = missing_modules(*modules)
     if missing:
         raise MissingExtra(command, missing)
+
+
+@contextlib.contextmanager
+def guarantee_notes() -> Iterator[None]:
+    """Within the block, a shown :class:`shared_env.GuaranteeWarning` is one line on stderr,
+    ``note: MESSAGE``, once per distinct message (a command builds many envs with the same
+    gains); other warnings are shown as usual. A ``warnings.catch_warnings(record=True)`` block
+    (or ``pytest.warns``) opened inside still records them."""
+    original = warnings.showwarning
+    noted: set[str] = set()
+
+    def show(message, category, filename, lineno, file=None, line=None):  # noqa: ANN001
+        from shared_env.model.theory import GuaranteeWarning
+
+        if isinstance(category, type) and issubclass(category, GuaranteeWarning):
+            text = str(message)
+            if text not in noted:
+                noted.add(text)
+                print(f"note: {text}", file=sys.stderr)
+            return
+        original(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = show
+    try:
+        yield
+    finally:
+        warnings.showwarning = original
 
 
 def _type_error(message: str) -> argparse.ArgumentTypeError:
