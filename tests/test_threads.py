@@ -56,7 +56,7 @@ def test_every_env_is_stepped_once_when_threads_share_the_counters():
     alone.reset(seed=0)
     state = shared.state
     actions = np.random.default_rng(2).uniform(-1, 1, 400)
-    entry = state._batch_entry(actions, K.AUTORESET_NEXT_STEP)
+    entry = state.entry(K.batch_chunks, T.new_counters(), 400, actions, 0, state.arrays)
     for _ in range(60):
         counters = T.new_counters()
         workers = [

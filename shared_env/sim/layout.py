@@ -19,6 +19,7 @@ diagnostic is one :class:`Output` row (plus the kernel line that writes it).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from enum import IntEnum
@@ -531,17 +532,16 @@ class ObservationSpec:
     @classmethod
     def of(cls, obs: np.ndarray) -> ObservationSpec:
         """The spec of an observation (d,) or a batch (N, d), from its length (one shared
-        instance per length: operators ask for it several times per step)."""
-        size = np.shape(obs)[-1]
-        spec = _SPECS_BY_SIZE.get(size)
-        if spec is None or type(spec) is not cls:
-            k, rest = divmod(size - OBS_HEAD - OBS_TAIL, OBS_PER_OBSTACLE)
-            if k < 0 or rest:
-                raise ValueError(f"observation length {size} is invalid for SharedControl-v1")
-            spec = cls(k)
-            if cls is ObservationSpec:
-                _SPECS_BY_SIZE[size] = spec
-        return spec
+        instance per class and length: operators ask for it several times per step)."""
+        return cls._of_size(np.shape(obs)[-1])
+
+    @classmethod
+    @functools.cache
+    def _of_size(cls, size: int) -> ObservationSpec:
+        k, rest = divmod(size - OBS_HEAD - OBS_TAIL, OBS_PER_OBSTACLE)
+        if k < 0 or rest:
+            raise ValueError(f"observation length {size} is invalid for SharedControl-v1")
+        return cls(k)
 
     def obstacle(self, k: int) -> int:
         """Index of the k-th obstacle triple's first entry (its clearance)."""
@@ -567,7 +567,3 @@ class ObservationSpec:
 
     def __repr__(self) -> str:
         return f"ObservationSpec(k_obstacles={self.k_obstacles})"
-
-
-#: ObservationSpec.of's instances, by observation length.
-_SPECS_BY_SIZE: dict[int, ObservationSpec] = {}

@@ -154,23 +154,19 @@ class KernelState:
         )
 
     # --- stepping ---------------------------------------------------------------------------
-    def call(self, function: Any, *args: Any) -> Any:
-        """A kernel entry point called on these arrays without numba's per-call type dispatch
-        (:func:`shared_env.sim.jit.direct`); ``args`` must keep the types of the first call
-        (Python int and float scalars, C-contiguous float64 actions, :attr:`arrays`)."""
+    def entry(self, function: Any, *args: Any) -> Any:
+        """The compiled entry point of ``function`` for the types of ``args``, made once per
+        function for these arrays (:func:`shared_env.sim.jit.direct`)."""
         entry = self._entries.get(function)
         if entry is None:
             entry = self._entries[function] = direct(function, *args)
-        return entry(*args)
-
-    def _batch_entry(self, actions: np.ndarray, mode: int) -> Any:
-        """The compiled :func:`kernel.batch_chunks` for these arrays (see :meth:`call`)."""
-        entry = self._entries.get(K.batch_chunks)
-        if entry is None:
-            entry = self._entries[K.batch_chunks] = direct(
-                K.batch_chunks, new_counters(), self.n_envs, actions, mode, self.arrays
-            )
         return entry
+
+    def call(self, function: Any, *args: Any) -> Any:
+        """A kernel entry point called on these arrays without numba's per-call type dispatch
+        (:meth:`entry`); ``args`` must keep the types of the first call (Python int and float
+        scalars, C-contiguous float64 actions, :attr:`arrays`)."""
+        return self.entry(function, *args)(*args)
 
     def robot_state(self, i: int, measured: bool = True) -> RobotState:
         """The pose a filter sees (measured, or the true pose at reset)."""
@@ -209,16 +205,14 @@ class KernelState:
         if self.compiled:
             actions = np.ascontiguousarray(actions, dtype=np.float64)
             arrays = self.arrays
-            entry = self._batch_entry(actions, mode)
-            threads = step_threads() if parallel else 1
-            if threads > 1 and self.n_envs > CHUNK:
+            entry = self.entry(K.batch_chunks, new_counters(), self.n_envs, actions, mode, arrays)
+            threads = step_threads() if parallel and self.n_envs > CHUNK else 1
 
-                def call(counters: np.ndarray) -> None:
-                    entry(counters, CHUNK, actions, mode, arrays)
+            def run_chunks(counters: np.ndarray) -> None:
+                entry(counters, CHUNK, actions, mode, arrays)
 
-                if step_pool(threads).run(call, self.n_envs):
-                    threads = 0
-            if threads:
+            # A pool busy with another thread's step declines; then this thread steps alone.
+            if threads < 2 or not step_pool(threads).run(run_chunks, self.n_envs):
                 entry(new_counters(), self.n_envs, actions, mode, arrays)
             if np.count_nonzero(self.status):
                 for i in np.flatnonzero(self.status):
@@ -273,14 +267,6 @@ class KernelState:
             raise KeyError(f"output {key!r} is unknown")
         values = rows[:, col]
         return values != 0.0 if flag else values.copy()
-
-    def ended_rows(self) -> np.ndarray:
-        """Output rows of the last step: for envs that ended in a SAME_STEP batch, their final
-        rows (before the reset), else the current ones."""
-        done = self.done != 0
-        if not np.count_nonzero(done):
-            return self.outputs
-        return np.where(done[:, None], self.final_outputs, self.outputs)
 
     def pose(self, i: int) -> tuple[float, float, float]:
         """Env i's true pose (x, y, theta)."""
