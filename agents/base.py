@@ -8,7 +8,7 @@ stable-baselines3's ``predict`` does, and return actions of shape (1,) or (N, 1)
 from __future__ import annotations
 
 import zlib
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -33,12 +33,30 @@ class BaseOperator:
     Subclasses implement :meth:`act_batch` on observations of shape (N, d).
     """
 
+    #: Whether this class acts on a batch of N envs exactly as N copies acting one env each
+    #: would (env i as the copy reset with the i-th seed). False where a batched computation
+    #: cannot reproduce one-row calls bit for bit (a torch policy: batched matrix products
+    #: round differently, and sampling draws one stream for the batch).
+    batches_exactly = True
+
     def __init__(self, seed: int | None = None) -> None:
         self.rng = np.random.default_rng(seed)
 
-    def reset(self, seed: int | None = None) -> None:
+    def reset(self, seed: int | Sequence[int] | None = None) -> None:
+        """Start a new episode; ``seed`` reseeds: an int, or one seed per env of the next batch
+        (env i then draws as an operator reset with ``seed[i]``, see :func:`env_generators`)."""
         if seed is not None:
             self.rng = np.random.default_rng(seed)
+
+    @property
+    def batch_matches_single(self) -> bool:
+        """Whether a batch of N envs gives the actions of N single operators: this class and
+        every operator it holds (a wrapper's inner, ...) batch exactly. The benchmark runs the
+        seeds of a cell as one batch only then (:func:`shared_env.analysis.benchmark.run_cell`)."""
+        if not type(self).batches_exactly:
+            return False
+        held = (value for value in vars(self).values() if isinstance(value, BaseOperator))
+        return all(operator.batch_matches_single for operator in held)
 
     def act_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         """Actions (N,) for a batch of observations; ``info`` holds arrays of length N."""
@@ -61,14 +79,20 @@ class BaseOperator:
 
 
 def env_generators(
-    seed: int | None, n: int, parent: np.random.Generator, salt: int = 0
+    seed: int | Sequence[int] | None, n: int, parent: np.random.Generator, salt: int = 0
 ) -> list[np.random.Generator]:
     """One random stream per env: env i of a batch seeded s draws like a single operator seeded
-    s + i (the vector env's convention). ``salt`` separates the streams of operators sharing a
-    seed (a wrapper and the operator it wraps). Unseeded operators draw them from ``parent``."""
+    s + i (the vector env's convention); with one seed per env, ``seed[i]``. ``salt`` separates
+    the streams of operators sharing a seed (a wrapper and the operator it wraps). Unseeded
+    operators draw them from ``parent``."""
     if seed is None:
         return [np.random.default_rng(int(parent.integers(0, 2**63))) for _ in range(n)]
-    return [np.random.default_rng([salt, seed + i]) for i in range(n)]
+    if isinstance(seed, (int, np.integer)):
+        return [np.random.default_rng([salt, int(seed) + i]) for i in range(n)]
+    seeds = [int(s) for s in seed]
+    if len(seeds) != n:
+        raise ValueError(f"seed has {len(seeds)} entries: expected one per env of the batch ({n})")
+    return [np.random.default_rng([salt, s]) for s in seeds]
 
 
 class StatefulOperator(BaseOperator):
@@ -91,16 +115,17 @@ class StatefulOperator(BaseOperator):
 
     def __init__(self, seed: int | None = None) -> None:
         super().__init__(seed)
-        self.seed_value = seed
+        self.seed_value: int | tuple[int, ...] | None = seed
         self.n_envs: int | None = None
         self.rngs: list[np.random.Generator] = []
         self._restart = True
 
-    def reset(self, seed: int | None = None) -> None:
-        """Start every env afresh at the next call; a seed also reseeds the random streams."""
+    def reset(self, seed: int | Sequence[int] | None = None) -> None:
+        """Start every env afresh at the next call; a seed also reseeds the random streams (one
+        seed per env of the next batch: env i draws as an operator reset with ``seed[i]``)."""
         super().reset(seed)
         if seed is not None:
-            self.seed_value = seed
+            self.seed_value = seed if isinstance(seed, (int, np.integer)) else tuple(seed)
             self.n_envs = None
         self._restart = True
 
@@ -152,7 +177,7 @@ class Wrapper(StatefulOperator):
             raise ValueError(f"inner={inner!r} is invalid: it has no act_batch(obs, info)")
         self.inner = inner
 
-    def reset(self, seed: int | None = None) -> None:
+    def reset(self, seed: int | Sequence[int] | None = None) -> None:
         super().reset(seed)
         self.inner.reset(seed)
 

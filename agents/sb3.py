@@ -636,6 +636,9 @@ def load_sb3_model(
 class PPOOperator(BaseOperator):
     """A saved stable-baselines3 policy acting through the operator interface.
 
+    A batch is one forward pass, which need not round like one pass per row, so
+    ``batch_matches_single`` is False and the benchmark runs its episodes one at a time.
+
     Args:
         path: the model's ``.zip`` (as written by ``model.save``).
         deterministic: act with the policy's mean (True) or sample from it.
@@ -645,6 +648,8 @@ class PPOOperator(BaseOperator):
             :func:`load_sb3_model`); leave False for files from elsewhere.
         sha256: expected SHA-256 of the file; a mismatch raises ValueError.
     """
+
+    batches_exactly = False
 
     def __init__(
         self,
@@ -663,9 +668,14 @@ class PPOOperator(BaseOperator):
             self.model.set_random_seed(seed)
 
     def reset(self, seed: int | None = None) -> None:
+        if seed is not None and not isinstance(seed, (int, np.integer)):
+            raise ValueError(
+                f"seed={seed!r} is invalid: a policy operator takes one seed (torch samples "
+                "the whole batch from one stream)"
+            )
         super().reset(seed)
         if seed is not None:
-            self.model.set_random_seed(seed)
+            self.model.set_random_seed(int(seed))
 
     def act_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         actions, _ = self.model.predict(obs.astype(np.float32), deterministic=self.deterministic)

@@ -16,6 +16,7 @@ from agents.base import (
     obstacle_slot,
 )
 from shared_env.model.field import desired_heading, wrap_angle
+from shared_env.sim.jit import jit
 from shared_env.sim.layout import ObservationSpec
 
 
@@ -117,18 +118,37 @@ class WorstCaseAdversary(BaseOperator):
             return toward
         goals = np.asarray(info.get("goal_point"), dtype=np.float64).reshape(obs.shape[0], -1)
         actions = toward.copy()
-        theta = heading(obs)
         clearance, _, radius = obstacle_slot(obs, 0)
         spec = ObservationSpec.of(obs)
-        xs, ys = obs[:, spec.x], obs[:, spec.y]
-        for i in np.flatnonzero(active):
-            gx, gy = goals[i, 0], goals[i, 1]
-            if not (math.isfinite(gx) and math.isfinite(gy)):
-                continue
-            distance = clearance[i] + radius[i]
-            cx = xs[i] + distance * math.cos(theta[i] + bearing[i])
-            cy = ys[i] + distance * math.sin(theta[i] + bearing[i])
-            theta_d = desired_heading(xs[i], ys[i], gx, gy, cx, cy, radius[i])
-            theta_tilde = wrap_angle(theta[i] - theta_d)
-            actions[i] = 1.0 if theta_tilde >= 0.0 else -1.0
+        heading_error_signs(
+            np.ascontiguousarray(obs[:, spec.x]),
+            np.ascontiguousarray(obs[:, spec.y]),
+            heading(obs),
+            np.ascontiguousarray(bearing),
+            np.ascontiguousarray(clearance),
+            np.ascontiguousarray(radius),
+            np.ascontiguousarray(goals[:, :2]),
+            np.flatnonzero(active),
+            actions,
+        )
         return actions
+
+
+@jit
+def heading_error_signs(xs, ys, theta, bearing, clearance, radius, goals, rows, actions) -> None:
+    """actions[i] = sgn(theta_tilde) (+1 at 0) for each row i with a finite goal point: the
+    nearest obstacle's centre from its clearance, bearing and radius, the field's heading
+    theta_d there (Eq. 5) and theta_tilde = wrap(theta - theta_d) (Eq. 19). One compiled loop
+    over the batch, the same arithmetic as one row at a time."""
+    for k in range(rows.shape[0]):
+        i = rows[k]
+        gx = goals[i, 0]
+        gy = goals[i, 1]
+        if not (math.isfinite(gx) and math.isfinite(gy)):
+            continue
+        distance = clearance[i] + radius[i]
+        cx = xs[i] + distance * math.cos(theta[i] + bearing[i])
+        cy = ys[i] + distance * math.sin(theta[i] + bearing[i])
+        theta_d = desired_heading(xs[i], ys[i], gx, gy, cx, cy, radius[i])
+        theta_tilde = wrap_angle(theta[i] - theta_d)
+        actions[i] = 1.0 if theta_tilde >= 0.0 else -1.0

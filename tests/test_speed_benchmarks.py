@@ -1,4 +1,4 @@
-"""benchmarks/step_speed.py and compare_revisions.py run and report what they measured."""
+"""The speed benchmarks (step_speed, compare_revisions, sweep_speed) run and report figures."""
 
 from __future__ import annotations
 
@@ -53,3 +53,12 @@ def test_compare_revisions_merges_best_rates(capsys):
     compare.print_comparison("abc", {"m": {"ours": 1.0, "n": 5.0}}, merged)
     printed = capsys.readouterr().out
     assert "3.00x" in printed and "n 0.20x -> 0.60x" in printed
+
+
+def test_sweep_speed_runs_both_ways_and_finds_the_same_rows(capsys):
+    sweep_speed = load_benchmark("sweep_speed")
+    sweep_speed.main(["--preset", "smoke", "--workers", "1", "--single"])
+    printed = capsys.readouterr().out
+    assert "1. batched" in printed and "1. single env per episode" in printed
+    assert "36 episodes" in printed and "CartPole-v1 before it" in printed
+    assert "same rows both ways (timing columns aside): yes" in printed

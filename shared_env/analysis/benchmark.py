@@ -7,8 +7,9 @@ the seeds, base configuration overrides, named configuration *variants* (``{"dt=
 0.1}, "rate limit": {"robot.omega_max": 1.0}}``, each run on its own) and config axes
 (``{"dt": (0.02, 0.05), "k_a2": (0.2, 1.2)}``, crossed; any key
 :class:`~shared_env.config.EnvConfig` accepts). The product of everything but the seeds is the
-list of *cells*; a cell runs all seeds in one process and yields one row per episode
-(:func:`run_cell`): the cell's coordinates, every metric of the registry
+list of *cells*; a cell runs all seeds in one process, as one vector env where the operator
+allows it (:func:`cell_episodes`: the same episodes as a single env per seed), and yields one
+row per episode (:func:`run_cell`): the cell's coordinates, every metric of the registry
 :data:`shared_env.analysis.metrics.METRICS` (the measured filter time per step included) and
 whether the paper's guarantees hold for that filter and configuration (``guarantees_hold``).
 
@@ -67,13 +68,14 @@ from shared_env.analysis.metrics import (
     timing_metrics,
 )
 from shared_env.analysis.report import write_report
-from shared_env.analysis.rollout import Trajectory, run_episode
+from shared_env.analysis.rollout import run_batch_episodes, run_episode
 from shared_env.config import EnvConfig
 from shared_env.env import SharedControlEnv
 from shared_env.filters import FILTERS, make_filter
 from shared_env.filters.base import RobotState
 from shared_env.model.theory import check_guarantees
 from shared_env.scenarios import SCENARIOS, Episode, Scenario, is_scenario_file, make_scenario
+from shared_env.vector import SharedControlVectorEnv
 
 OperatorFactory = Callable[[str, EnvConfig], Any]
 
@@ -314,10 +316,9 @@ DELAYED_ADVERSARY = "delayed(inner=worst-case, tau=0.3)"
 #: what a new user runs first: every filter against a competent operator, the worst-case
 #: adversary and the same adversary with a 0.3 s input delay, under four configurations chosen
 #: so that the filters differ: the paper's defaults, a control period of 0.1 s, a turn-rate limit
-#: of 1 rad/s and a small allocation steepness beta = 0.2 (8 seeds, 768 episodes, about 45 s of
-#: CPU time: well under a minute on two free cores). ``stress`` crosses control period, robust
-#: gain below and above U_h/2 and a rate limit (360 episodes, about 1.5 min). Actuator lag and
-#: sensor noise are axes too
+#: of 1 rad/s and a small allocation steepness beta = 0.2 (10 seeds, 1,080 episodes; README,
+#: Speed: its run time on two cores). ``stress`` crosses control period, robust gain below and
+#: above U_h/2 and a rate limit (360 episodes). Actuator lag and sensor noise are axes too
 #: (``robot.actuator_tau``, ``robot.position_noise``). The smoke preset's k_a1 = 16 meets the
 #: corrected Eq. (28) for the paper's obstacles, so the paper's guarantees hold there.
 PRESETS: dict[str, Sweep] = {
@@ -334,7 +335,7 @@ PRESETS: dict[str, Sweep] = {
         filters=tuple(FILTERS),
         operators=("goal-seeking", "worst-case", DELAYED_ADVERSARY),
         scenarios=("paper-room",),
-        seeds=range(8),
+        seeds=range(10),
         variants={
             "paper": {},
             "dt=0.1": {"dt": 0.1},
@@ -376,13 +377,15 @@ def guarantees_hold(filter_name: str, config: EnvConfig, scenario: Scenario) -> 
     return check_guarantees(config, radii).holds
 
 
-def replay_filter_time(trajectory: Trajectory, filter_name: str, config: EnvConfig) -> list[float]:
+def replay_filter_time(trajectory: Any, filter_name: str, config: EnvConfig) -> list[float]:
     """Wall time (s) of each of the episode's filter decisions, replayed by direct calls.
 
     A fresh filter is reset on the episode's map and called with the pose before each recorded
     step and that step's u_h. This is the filter's cost as a Python caller sees it (call overhead
     included); inside the environment the compiled filters run within the step kernel. One
     untimed call first loads any compiled code, so the times are those of a warm filter.
+    ``trajectory`` is a :class:`~shared_env.analysis.rollout.Trajectory` or an
+    :class:`~shared_env.analysis.rollout.EpisodeColumns`.
     """
     safety_filter = make_filter(filter_name, config)
     episode = Episode(
@@ -391,53 +394,86 @@ def replay_filter_time(trajectory: Trajectory, filter_name: str, config: EnvConf
         target=trajectory.target,
         bounds=trajectory.bounds,
     )
-    x, y, theta = trajectory.start
-    omega = 0.0
-    start_state = RobotState(x, y, theta, config.robot.v, 0.0, 0.0)
-    if trajectory.records:
-        safety_filter.reset(episode, start_state, None)
-        safety_filter(start_state, trajectory.records[0]["u_h"], config.dt)
+    x0, y0, theta0 = trajectory.start
+    start_state = RobotState(x0, y0, theta0, config.robot.v, 0.0, 0.0)
+    if len(trajectory) == 0:
+        return []
+    u_h = trajectory.column("u_h").tolist()
+    poses = zip(
+        *(
+            [first, *trajectory.column(key).tolist()[:-1]]
+            for key, first in (("x", x0), ("y", y0), ("theta", theta0), ("omega", 0.0), ("t", 0.0))
+        ),
+        strict=True,
+    )
     safety_filter.reset(episode, start_state, None)
+    safety_filter(start_state, u_h[0], config.dt)
+    safety_filter.reset(episode, start_state, None)
+    v, dt = config.robot.v, config.dt
+    clock = time.perf_counter
     durations = []
-    t = 0.0
-    for record in trajectory.records:
-        state = RobotState(x, y, theta, config.robot.v, omega, t)
-        start = time.perf_counter()
-        safety_filter(state, record["u_h"], config.dt)
-        durations.append(time.perf_counter() - start)
-        x, y, theta, omega, t = (
-            record["x"],
-            record["y"],
-            record["theta"],
-            record["omega"],
-            record["t"],
-        )
+    for (x, y, theta, omega, t), command in zip(poses, u_h, strict=True):
+        state = RobotState(x, y, theta, v, omega, t)
+        start = clock()
+        safety_filter(state, command, dt)
+        durations.append(clock() - start)
     return durations
+
+
+#: Most seeds of a cell stepped as one vector env (its recorded steps are held in memory).
+BATCH_SEEDS = 64
+
+
+def cell_episodes(cell: Cell, operator: Any) -> list[Any]:
+    """The recorded episodes of a cell, one per seed in order.
+
+    An operator whose batches act as independent operators (``operator.batch_matches_single``,
+    true of the scripted, adversarial and corrupted operators of ``agents``) drives up to
+    :data:`BATCH_SEEDS` seeds at once in one :class:`~shared_env.vector.SharedControlVectorEnv`
+    (:func:`~shared_env.analysis.rollout.run_batch_episodes`), which records the same episodes
+    as a single env per seed at a fraction of the Python calls; any other operator runs each
+    seed in a single env (:func:`~shared_env.analysis.rollout.run_episode`).
+    """
+    config = cell.config()
+    scenario = parse_scenario(cell.scenario)
+    seeds = [int(seed) for seed in cell.seeds]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if getattr(operator, "batch_matches_single", False):
+            episodes: list[Any] = []
+            for first in range(0, len(seeds), BATCH_SEEDS):
+                batch = seeds[first : first + BATCH_SEEDS]
+                env = SharedControlVectorEnv(
+                    len(batch), scenario=scenario, filter=cell.filter, config=config, parallel=False
+                )
+                episodes.extend(run_batch_episodes(env, operator, batch))
+                env.close()
+            return episodes
+        single = SharedControlEnv(scenario=scenario, filter=cell.filter, config=config)
+    episodes = [run_episode(single, operator, seed=seed) for seed in seeds]
+    single.close()
+    return episodes
 
 
 def run_cell(cell: Cell, operator_factory: OperatorFactory) -> list[dict[str, Any]]:
     """Run every seed of one cell; one row per episode (deterministic except the timing metrics).
 
     A row holds the cell's key and coordinates (:meth:`Cell.coordinates`), the seed, every
-    metric of :data:`~shared_env.analysis.metrics.METRICS` and ``guarantees_hold``.
+    metric of :data:`~shared_env.analysis.metrics.METRICS` and ``guarantees_hold``. The
+    episodes are those of a single env per seed however they are run (:func:`cell_episodes`).
     """
     config = cell.config()
     scenario = parse_scenario(cell.scenario)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        env = SharedControlEnv(scenario=scenario, filter=cell.filter, config=config)
     operator = operator_factory(cell.operator, config)
     promised = guarantees_hold(cell.filter, config, scenario)
     key = cell.key()
     rows = []
-    for seed in cell.seeds:
-        trajectory = run_episode(env, operator, seed=int(seed))
+    for seed, trajectory in zip(cell.seeds, cell_episodes(cell, operator), strict=True):
         row: dict[str, Any] = {"cell": key, **cell.coordinates(), "seed": int(seed)}
         durations = replay_filter_time(trajectory, cell.filter, config)
         row.update(episode_metrics(trajectory, config, filter_durations=durations))
         row["guarantees_hold"] = promised
         rows.append(row)
-    env.close()
     return rows
 
 

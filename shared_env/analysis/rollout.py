@@ -1,16 +1,31 @@
-"""Run an operator in an environment and record what happened, step by step."""
+"""Run an operator in an environment and record what happened, step by step.
+
+:func:`run_episode` records one episode of a single env as a :class:`Trajectory` (a dict per
+step). :func:`run_batch_episodes` runs one episode in each env of a vector env with one batched
+operator and records each as an :class:`EpisodeColumns` (an array per key); both give the
+metrics of :mod:`shared_env.analysis.metrics` the same values (``column``, ``start``,
+``last_info``, ... ), since env i of a vector env follows the single env with the same seed.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from shared_env.env import SharedControlEnv
-from shared_env.sim.layout import RECORDED_KEYS
+from shared_env.sim.layout import INFO_OUTPUTS, RECORDED_KEYS, STATE_INFO, output_column
+from shared_env.vector import SharedControlVectorEnv
 
-__all__ = ["RECORDED_KEYS", "Trajectory", "run_episode"]
+__all__ = [
+    "RECORDED_KEYS",
+    "EpisodeColumns",
+    "Trajectory",
+    "run_batch_episodes",
+    "run_episode",
+]
 
 
 @dataclass
@@ -91,3 +106,161 @@ def run_episode(
         trajectory.truncated = True
     trajectory.last_info = info
     return trajectory
+
+
+@dataclass
+class EpisodeColumns:
+    """One episode as one array per recorded key (what :meth:`Trajectory.column` returns for
+    the same episode): the info keys of :data:`RECORDED_KEYS`, the pose after each step (``x``,
+    ``y``, ``theta``), the operator's ``action`` and the ``reward``."""
+
+    start: tuple[float, float, float]
+    target: tuple[float, float]
+    obstacles: np.ndarray
+    bounds: tuple[float, float, float, float]
+    start_clearance: float
+    start_center_distance: float
+    columns: dict[str, np.ndarray]
+    goal_events: list[dict[str, float]] = field(default_factory=list)
+    truncated: bool = False
+    last_info: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.columns["t"])
+
+    def column(self, key: str) -> np.ndarray:
+        """The values of one recorded key over the steps."""
+        return self.columns[key]
+
+    @property
+    def records(self) -> list[dict[str, Any]]:
+        """The steps as :class:`Trajectory` holds them (a dict per step, Python scalars)."""
+        lists = {key: values.tolist() for key, values in self.columns.items()}
+        return [{key: lists[key][k] for key in lists} for k in range(len(self))]
+
+    def rows(self) -> list[dict[str, Any]]:
+        """Per-step rows (for CSV)."""
+        return self.records
+
+
+#: How the recorded info keys are read from the kernel's output rows: (key, column, kind).
+_RECORDED = tuple((key, *INFO_OUTPUTS[key]) for key in RECORDED_KEYS)
+_RECORDED_COLUMNS = np.array([col for _, col, _ in _RECORDED], dtype=np.int64)
+#: The state columns recorded beside them: the pose after the step, then the goal point.
+_STATE_COLUMNS = np.array([*STATE_INFO["pose"], *STATE_INFO["goal_point"]], dtype=np.int64)
+
+
+def run_batch_episodes(
+    env: SharedControlVectorEnv, operator: Any, seeds: Sequence[int]
+) -> list[EpisodeColumns]:
+    """One episode per env of ``env`` (``num_envs == len(seeds)``), env i reset with
+    ``seeds[i]``, all driven by one call of ``operator.act`` per step.
+
+    The operator is reset with the list of seeds, so an operator whose envs of a batch act as
+    independent operators seeded ``seeds[i]`` (``agents.StatefulOperator``) makes episode i the
+    one :func:`run_episode` records for ``seeds[i]``. The envs are stepped until every one has
+    ended once (an env that ended is autoreset by the vector env and no longer recorded), at
+    most ``config.max_steps`` steps.
+    """
+    n = env.num_envs
+    if len(seeds) != n:
+        raise ValueError(f"seeds has {len(seeds)} entries: expected num_envs={n}")
+    seeds = [int(seed) for seed in seeds]
+    obs, infos = env.reset(seed=seeds)
+    if hasattr(operator, "reset"):
+        operator.reset(seeds)
+    state = env.state
+    episodes = [state.episode(i) for i in range(n)]
+    start_clearance = np.asarray(infos["clearance"], dtype=np.float64)
+    start_center = np.asarray(infos["step_center_distance"], dtype=np.float64)
+    start_poses = np.asarray(infos["pose"], dtype=np.float64)
+    limit = env.config.max_steps
+    outputs = np.empty((limit, n, len(_RECORDED_COLUMNS)))
+    poses = np.empty((limit, n, len(_STATE_COLUMNS)))
+    actions = np.empty((limit, n))
+    rewards = np.empty((limit, n))
+    lengths = np.zeros(n, dtype=np.int64)
+    truncated = np.zeros(n, dtype=bool)
+    last_infos: list[dict[str, Any]] = [{} for _ in range(n)]
+    running = np.ones(n, dtype=bool)
+    for step in range(limit):
+        action = operator.act(obs, infos)
+        obs, reward, terminated, truncated_now, infos = env.step(action)
+        outputs[step] = state.outputs[:, _RECORDED_COLUMNS]
+        poses[step] = state.fstate[:, _STATE_COLUMNS]
+        actions[step] = np.asarray(action, dtype=np.float64).reshape(n)
+        rewards[step] = reward
+        ended = running & (terminated | truncated_now)
+        for i in np.flatnonzero(ended):
+            lengths[i] = step + 1
+            truncated[i] = truncated_now[i]
+            last_infos[i] = state.info(int(i))
+        running &= ~ended
+        if not running.any():
+            break
+    for i in np.flatnonzero(running):  # the step limit without the env's own truncation
+        lengths[i] = limit
+        truncated[i] = True
+        last_infos[i] = state.info(int(i))
+    return [
+        _episode_columns(
+            episodes[i],
+            start_poses[i],
+            float(start_clearance[i]),
+            float(start_center[i]),
+            outputs[: lengths[i], i],
+            poses[: lengths[i], i],
+            actions[: lengths[i], i],
+            rewards[: lengths[i], i],
+            bool(truncated[i]),
+            last_infos[i],
+        )
+        for i in range(n)
+    ]
+
+
+def _episode_columns(
+    episode: Any,
+    start_pose: np.ndarray,
+    start_clearance: float,
+    start_center: float,
+    outputs: np.ndarray,
+    poses: np.ndarray,
+    actions: np.ndarray,
+    rewards: np.ndarray,
+    truncated: bool,
+    last_info: dict[str, Any],
+) -> EpisodeColumns:
+    """One env's recorded steps as an :class:`EpisodeColumns` (goal events as
+    :func:`run_episode` finds them)."""
+    columns = {
+        key: output_column(kind, outputs[:, k]) for k, (key, _, kind) in enumerate(_RECORDED)
+    }
+    columns["x"], columns["y"], columns["theta"] = (poses[:, k].copy() for k in range(3))
+    columns["action"] = actions.copy()
+    columns["reward"] = rewards.copy()
+    goal_x, goal_y = poses[:, 3], poses[:, 4]
+    before = np.vstack([start_pose[None, :2], poses[:-1, :2]])
+    events = [
+        {
+            "t": float(columns["t"][k]),
+            "entry_x": float(before[k, 0]),
+            "entry_y": float(before[k, 1]),
+            "goal_x": float(goal_x[k]),
+            "goal_y": float(goal_y[k]),
+            "obstacle": int(columns["active_obstacle"][k]),
+        }
+        for k in np.flatnonzero(columns["goal_switched"] & ~np.isnan(goal_x))
+    ]
+    return EpisodeColumns(
+        start=episode.start,
+        target=episode.target,
+        obstacles=episode.obstacles.copy(),
+        bounds=episode.bounds,
+        start_clearance=start_clearance,
+        start_center_distance=start_center,
+        columns=columns,
+        goal_events=events,
+        truncated=truncated,
+        last_info=last_info,
+    )

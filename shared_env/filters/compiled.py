@@ -17,9 +17,10 @@ import numpy as np
 
 from shared_env.config import EnvConfig
 from shared_env.filters.base import FilterStep, RobotState
-from shared_env.model.allocation import fill_distances
+from shared_env.model.allocation import ZONE_NAMES
 from shared_env.scenarios import Episode
-from shared_env.sim.layout import FILTER_OUTPUTS, I, O, P, S, make_params, output_value
+from shared_env.sim.jit import direct
+from shared_env.sim.layout import FILTER_OUTPUTS, I, O, P, S, make_params
 
 
 class CompiledFilter:
@@ -77,8 +78,6 @@ class CompiledFilter:
 
     def __call__(self, state: RobotState, u_h: float, dt: float) -> tuple[float, FilterStep]:
         """One decision on the measured ``state``; ``dt`` must equal the configured period."""
-        from shared_env.sim import kernel as K
-
         if self._state is None:
             raise RuntimeError(f"{type(self).__name__}: call reset() before the first step")
         if not math.isclose(dt, self.config.dt):
@@ -86,25 +85,51 @@ class CompiledFilter:
                 f"dt={dt!r} is invalid: this filter was configured for dt={self.config.dt!r}"
             )
         a = self._state
-        a.fstate[0, S.V] = state.v
-        a.fstate[0, S.T] = state.t
-        K.remember(0, state.x, state.y, state.theta, a)
-        n = int(a.istate[0, I.N_OBSTACLES])
-        fill_distances(state.x, state.y, a.obstacles[0], n, a.scratch[0, K.D_TRUE])
-        omega = K.filter_step(0, float(u_h), a)
-        return omega, filter_step_from_outputs(a.outputs[0], a.fstate[0], omega, float(u_h))
+        u_h = float(u_h)
+        pose = (float(state.x), float(state.y), float(state.theta))
+        motion = (float(state.v), float(state.t))
+        omega = _filter_call(a)(0, *pose, *motion, u_h, a)
+        return omega, filter_step_from_outputs(a.outputs[0], a.fstate[0], omega, u_h)
+
+
+_ENTRIES: dict[str, Any] = {}
+
+
+def _filter_call(a: Any) -> Any:
+    """The compiled entry of :func:`shared_env.sim.kernel.filter_call` (one signature: every
+    state comes from ``kernel.allocate``), made on the first direct call in the process."""
+    entry = _ENTRIES.get("filter_call")
+    if entry is None:
+        from shared_env.sim import kernel as K
+
+        entry = _ENTRIES["filter_call"] = direct(K.filter_call, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, a)
+    return entry
+
+
+#: The FilterStep fields read from the output row, by kind: (field, output column).
+_STEP_FIELDS: dict[str, tuple[tuple[str, int], ...]] = {
+    kind: tuple((o.info, int(O[o.slot])) for o in FILTER_OUTPUTS if o.step_field and o.kind == kind)
+    for kind in ("float", "flag", "zone", "index")
+}
+_GOAL_X, _GOAL_Y = int(S.GOAL_X), int(S.GOAL_Y)
 
 
 def filter_step_from_outputs(
     out: np.ndarray, fstate: np.ndarray, omega: float, u_h: float
 ) -> FilterStep:
-    """Build a FilterStep from a kernel output row (its fields are the table's filter outputs)."""
-    values = {
-        o.info: output_value(o.kind, float(out[O[o.slot]])) for o in FILTER_OUTPUTS if o.step_field
-    }
+    """Build a FilterStep from a kernel output row (its fields are the table's filter outputs,
+    each as ``layout.output_value`` reads its kind)."""
+    row = out.tolist()
+    values: dict[str, Any] = {name: row[col] for name, col in _STEP_FIELDS["float"]}
+    for name, col in _STEP_FIELDS["flag"]:
+        values[name] = row[col] != 0.0
+    for name, col in _STEP_FIELDS["zone"]:
+        values[name] = ZONE_NAMES[int(row[col])]
+    for name, col in _STEP_FIELDS["index"]:
+        values[name] = int(row[col])
     return FilterStep(
         omega=float(omega),
         u_h=u_h,
-        goal_point=(float(fstate[S.GOAL_X]), float(fstate[S.GOAL_Y])),
+        goal_point=(float(fstate[_GOAL_X]), float(fstate[_GOAL_Y])),
         **values,
     )

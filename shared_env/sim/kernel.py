@@ -439,6 +439,21 @@ def filter_step(i: int, u_h: float, a) -> float:
     return none.step(i, u_h, a, distances)
 
 
+@jit_entry
+def filter_call(
+    i: int, x: float, y: float, theta: float, v: float, t: float, u_h: float, a
+) -> float:
+    """A direct call of the compiled filter on a measured pose given by the caller
+    (:meth:`shared_env.filters.compiled.CompiledFilter.__call__`): the speed and clock, the pose
+    into the memory (Sec. 3.3), the true distances, then :func:`filter_step`. One compiled call,
+    so a direct call pays numba's argument dispatch once instead of once per helper."""
+    a.fstate[i, S.V] = v
+    a.fstate[i, S.T] = t
+    remember(i, x, y, theta, a)
+    fill_distances(x, y, a.obstacles[i], a.istate[i, I.N_OBSTACLES], a.scratch[i, D_TRUE])
+    return filter_step(i, u_h, a)
+
+
 @jit
 def advance(i: int, u_h: float, omega_command: float, a) -> None:
     """Limits, the exact arc (Eq. 1), outcome flags, reward terms and the next observation.

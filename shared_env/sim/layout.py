@@ -445,15 +445,19 @@ def make_params(config: Any, compiled_filter: Any = None) -> np.ndarray:
     return p
 
 
-def output_value(kind: str, value: float) -> Any:
-    """An output column's value as the info dict reports it."""
+_ZONE_ARRAY = np.array(ZONE_NAMES)
+
+
+def output_column(kind: str, values: np.ndarray) -> np.ndarray:
+    """Values of an output column (an array, any shape) as the info reports them: a float
+    column as a new float64 array, a flag as bool, a zone code as its name, an index as int64."""
     if kind == "flag":
-        return value != 0.0
+        return values != 0.0
     if kind == "zone":
-        return ZONE_NAMES[int(value)]
+        return _ZONE_ARRAY[values.astype(np.int64)]
     if kind == "index":
-        return int(value)
-    return value
+        return values.astype(np.int64)
+    return np.array(values, dtype=np.float64)
 
 
 # --- observation ------------------------------------------------------------------------------

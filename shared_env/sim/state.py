@@ -32,10 +32,10 @@ from shared_env.sim.layout import (
     O,
     S,
     make_params,
+    output_column,
 )
 from shared_env.sim.threads import CHUNK, new_counters, step_pool, step_threads
 
-_ZONE_ARRAY = np.array(ZONE_NAMES)
 _ZONE_CODES = {name: code for code, name in enumerate(ZONE_NAMES)}
 #: Info keys by how they are read from their output column.
 _FLOAT_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "float"}
@@ -365,14 +365,8 @@ class _InfoSource:
         kind, where = recipe
         if kind == "mask":
             return self.mask
-        if kind == "float":
-            return self.rows[:, where].copy()
-        if kind == "flag":
-            return self.rows[:, where] != 0.0
-        if kind == "zone":
-            return _ZONE_ARRAY[self.rows[:, where].astype(np.int64)]
-        if kind == "index":
-            return self.rows[:, where].astype(np.int64)
+        if kind in ("float", "flag", "zone", "index"):
+            return output_column(kind, self.rows[:, where])
         if kind == "state":
             return self.state[:, where].copy()
         return BatchInfo(_TERM_RECIPES, self.make)
