@@ -175,21 +175,22 @@ def run_batch_episodes(
     start_center = np.asarray(infos["step_center_distance"], dtype=np.float64)
     start_poses = np.asarray(infos["pose"], dtype=np.float64)
     limit = env.config.max_steps
-    outputs = np.empty((limit, n, len(_RECORDED_COLUMNS)))
-    poses = np.empty((limit, n, len(_STATE_COLUMNS)))
-    actions = np.empty((limit, n))
-    rewards = np.empty((limit, n))
-    lengths = np.zeros(n, dtype=np.int64)
-    truncated = np.zeros(n, dtype=bool)
+    # One (n, k) array per step, stacked at the end: memory grows with the steps run.
+    outputs: list[np.ndarray] = []
+    poses: list[np.ndarray] = []
+    actions: list[np.ndarray] = []
+    rewards: list[np.ndarray] = []
+    lengths = np.full(n, limit, dtype=np.int64)
+    truncated = np.ones(n, dtype=bool)
     last_infos: list[dict[str, Any]] = [{} for _ in range(n)]
     running = np.ones(n, dtype=bool)
     for step in range(limit):
         action = operator.act(obs, infos)
         obs, reward, terminated, truncated_now, infos = env.step(action)
-        outputs[step] = state.outputs[:, _RECORDED_COLUMNS]
-        poses[step] = state.fstate[:, _STATE_COLUMNS]
-        actions[step] = np.asarray(action, dtype=np.float64).reshape(n)
-        rewards[step] = reward
+        outputs.append(state.outputs[:, _RECORDED_COLUMNS])
+        poses.append(state.fstate[:, _STATE_COLUMNS])
+        actions.append(np.asarray(action, dtype=np.float64).reshape(n))
+        rewards.append(np.asarray(reward, dtype=np.float64))
         ended = running & (terminated | truncated_now)
         for i in np.flatnonzero(ended):
             lengths[i] = step + 1
@@ -199,19 +200,15 @@ def run_batch_episodes(
         if not running.any():
             break
     for i in np.flatnonzero(running):  # the step limit without the env's own truncation
-        lengths[i] = limit
-        truncated[i] = True
         last_infos[i] = state.info(int(i))
+    recorded = [np.stack(steps) for steps in (outputs, poses, actions, rewards)]
     return [
         _episode_columns(
             episodes[i],
             start_poses[i],
             float(start_clearance[i]),
             float(start_center[i]),
-            outputs[: lengths[i], i],
-            poses[: lengths[i], i],
-            actions[: lengths[i], i],
-            rewards[: lengths[i], i],
+            *(values[: lengths[i], i] for values in recorded),
             bool(truncated[i]),
             last_infos[i],
         )
