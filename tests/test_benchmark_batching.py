@@ -31,7 +31,7 @@ OPERATORS = [
     ("noisy", {"eps": 0.5}),
     ("laggy", {"p": 0.3}),
     ("attention", {"lapse_rate": 1.0, "recovery_rate": 1.0}),
-    ("tremor", {"frequency": 5.0, "amplitude": 0.3}),
+    ("tremor", {"frequency": 2.0, "amplitude": 0.3}),
     ("joystick", {"tau": 0.2, "expo": 0.3, "levels": 10}),
     ("random", {}),
     ("fajen-warren", {}),
