@@ -51,12 +51,14 @@ class BaseOperator:
     @property
     def batch_matches_single(self) -> bool:
         """Whether a batch of N envs gives the actions of N single operators: this class and
-        every operator it holds (a wrapper's inner, ...) batch exactly. The benchmark runs the
-        seeds of a cell as one batch only then (:func:`shared_env.analysis.benchmark.run_cell`)."""
+        every operator it holds (a wrapper's inner, an approach operator, ...) batch exactly; a
+        held object with ``act_batch`` but no such property counts as not batching exactly. The
+        benchmark steps a cell's seeds as one batch only then
+        (:func:`shared_env.analysis.benchmark.cell_episodes`)."""
         if not type(self).batches_exactly:
             return False
-        held = (value for value in vars(self).values() if isinstance(value, BaseOperator))
-        return all(operator.batch_matches_single for operator in held)
+        held = (value for value in vars(self).values() if hasattr(value, "act_batch"))
+        return all(getattr(operator, "batch_matches_single", False) for operator in held)
 
     def act_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         """Actions (N,) for a batch of observations; ``info`` holds arrays of length N."""

@@ -156,6 +156,12 @@ def test_batch_matches_single_covers_the_operators_an_operator_holds():
     assert not Noisy(OneRowPolicy()).batch_matches_single
     assert not make_operator("delayed", inner=Noisy(OneRowPolicy())).batch_matches_single
 
+    class Foreign:  # an inner operator from elsewhere, with act_batch only
+        def act_batch(self, obs, info):
+            return np.zeros(obs.shape[0])
+
+    assert not Noisy(Foreign()).batch_matches_single
+
 
 def test_a_seed_per_env_reseeds_each_stream_as_its_own_seed():
     parent = np.random.default_rng(0)
