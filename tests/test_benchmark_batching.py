@@ -11,6 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import shared_env.analysis.benchmark as benchmark
+from agents import OPERATORS as NAMED_OPERATORS
 from agents import Noisy, make_operator
 from agents.base import BaseOperator, env_generators
 from agents.sb3 import PPOOperator
@@ -98,6 +99,25 @@ def test_every_operator_batched_records_the_single_env_episodes(spec):
     for ours, theirs in zip(batched, single, strict=True):
         assert_same_episode(ours, theirs)
         assert same_metrics(ours, theirs, config)
+
+
+#: Arguments an operator needs to be built by name.
+NEEDS_ARGUMENTS = {"waypoints": {"points": [(2.0, 2.0), (3.0, 3.0)]}}
+
+
+@pytest.mark.parametrize("name", sorted(n for n in NAMED_OPERATORS if not n.startswith("ppo-")))
+def test_every_named_operator_that_says_it_batches_does(name):
+    """Every operator of ``agents.OPERATORS`` with its defaults: batched like single envs if it
+    says so (so a new operator is checked as soon as it is named), else a policy."""
+    operator = make_operator(name, **NEEDS_ARGUMENTS.get(name, {}))
+    if not operator.batch_matches_single:
+        assert isinstance(operator, PPOOperator)
+        return
+    batched, single, _ = episodes_both_ways(
+        "harmonic", (name, NEEDS_ARGUMENTS.get(name, {})), [6, 1, 13], {"max_steps": 200}
+    )
+    for ours, theirs in zip(batched, single, strict=True):
+        assert_same_episode(ours, theirs)
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])

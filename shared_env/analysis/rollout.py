@@ -4,7 +4,7 @@
 step). :func:`run_batch_episodes` runs one episode in each env of a vector env with one batched
 operator and records each as an :class:`EpisodeColumns` (an array per key); both give the
 metrics of :mod:`shared_env.analysis.metrics` the same values (``column``, ``start``,
-``last_info``, ... ), since env i of a vector env follows the single env with the same seed.
+``last_info``, ...), since env i of a vector env follows the single env with the same seed.
 """
 
 from __future__ import annotations
