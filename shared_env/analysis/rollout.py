@@ -22,6 +22,7 @@ from shared_env.vector import SharedControlVectorEnv
 __all__ = [
     "RECORDED_KEYS",
     "EpisodeColumns",
+    "EpisodeStart",
     "Trajectory",
     "run_batch_episodes",
     "run_episode",
@@ -29,8 +30,9 @@ __all__ = [
 
 
 @dataclass
-class Trajectory:
-    """One episode: the start, then one record per step (info values, pose, action, reward)."""
+class EpisodeStart:
+    """What every recorded episode holds besides its steps: the map, the start, the clearances
+    at the start, the goal points generated on the way, how it ended and its last info."""
 
     start: tuple[float, float, float]
     target: tuple[float, float]
@@ -38,10 +40,16 @@ class Trajectory:
     bounds: tuple[float, float, float, float]
     start_clearance: float
     start_center_distance: float
-    records: list[dict[str, Any]] = field(default_factory=list)
     goal_events: list[dict[str, float]] = field(default_factory=list)
     truncated: bool = False
     last_info: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Trajectory(EpisodeStart):
+    """One episode: the start, then one record per step (info values, pose, action, reward)."""
+
+    records: list[dict[str, Any]] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.records)
@@ -109,24 +117,15 @@ def run_episode(
 
 
 @dataclass
-class EpisodeColumns:
+class EpisodeColumns(EpisodeStart):
     """One episode as one array per recorded key (what :meth:`Trajectory.column` returns for
     the same episode): the info keys of :data:`RECORDED_KEYS`, the pose after each step (``x``,
     ``y``, ``theta``), the operator's ``action`` and the ``reward``."""
 
-    start: tuple[float, float, float]
-    target: tuple[float, float]
-    obstacles: np.ndarray
-    bounds: tuple[float, float, float, float]
-    start_clearance: float
-    start_center_distance: float
-    columns: dict[str, np.ndarray]
-    goal_events: list[dict[str, float]] = field(default_factory=list)
-    truncated: bool = False
-    last_info: dict[str, Any] = field(default_factory=dict)
+    columns: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __len__(self) -> int:
-        return len(self.columns["t"])
+        return len(self.columns.get("t", ()))
 
     def column(self, key: str) -> np.ndarray:
         """The values of one recorded key over the steps."""
