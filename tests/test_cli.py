@@ -249,3 +249,22 @@ def test_guarantee_warnings_of_a_command_are_one_note_each(capsys):
     err = capsys.readouterr().err.splitlines()
     assert err == ["note: Eq. (28) fails"]
     assert [str(w.message) for w in shown_as_usual] == ["something else", "after the block"]
+
+
+def test_a_command_says_once_per_machine_that_the_first_run_compiles(tmp_path, monkeypatch, capsys):
+    """No marker for these sources: the note; a compiled entry leaves the marker; then none."""
+    from shared_env.sim import jit
+
+    monkeypatch.setattr(jit, "_marker_folder", lambda: tmp_path / "cache")
+    monkeypatch.setattr(jit, "_MARKED", [])
+    note = "note: the first run of this version on this machine compiles the step kernel"
+    assert not jit.kernel_compiled()
+    assert cli.main(["rollout", "--episodes", "1", *SMALL, "--out", str(tmp_path / "a")]) == 0
+    assert note in capsys.readouterr().err
+    assert jit.kernel_compiled() and list((tmp_path / "cache").glob("kernel-*.compiled"))
+    assert cli.main(["rollout", "--episodes", "1", *SMALL, "--out", str(tmp_path / "b")]) == 0
+    assert note not in capsys.readouterr().err
+    (next((tmp_path / "cache").glob("kernel-*.compiled"))).unlink()
+    with pytest.raises(SystemExit):
+        cli.main(["rollout", "--help"])
+    assert note not in capsys.readouterr().out + capsys.readouterr().err

@@ -67,6 +67,14 @@ def run_command(command: str, argv: Sequence[str]) -> int:
             file=sys.stderr,
         )
         return 1
+    from shared_env.sim.jit import kernel_compiled
+
+    if not {"-h", "--help"} & set(argv) and not kernel_compiled():
+        print(
+            "note: the first run of this version on this machine compiles the step kernel "
+            "(about 2 minutes); later runs load it from the cache",
+            file=sys.stderr,
+        )
     try:
         with guarantee_notes():
             return int(module.main(list(argv)) or 0)

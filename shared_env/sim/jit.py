@@ -45,6 +45,9 @@ def kernel_source_stamp() -> str:
     return digest.hexdigest()
 
 
+_STAMP = kernel_source_stamp()
+
+
 def _install_cache_locator() -> None:
     try:
         from numba.core import caching
@@ -55,7 +58,7 @@ def _install_cache_locator() -> None:
     impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
     if base is None or mixin is None or impl is None:  # pragma: no cover - other numba
         return
-    stamp = kernel_source_stamp()
+    stamp = _STAMP
 
     class KernelCacheLocator(mixin, base):
         """Cache the kernel's functions under :func:`kernel_source_stamp`."""
@@ -105,6 +108,42 @@ def _install_cache_locator() -> None:
 
 
 _install_cache_locator()
+
+_MARKED: list[bool] = []
+
+
+def _marker_folder() -> Path:
+    """Where the compiled-kernel marker lives: beside the kernel's cache in the tree when that
+    folder is writable, else ``$SHARED_ENV_CACHE_DIR`` or ``~/.cache/shared_env``."""
+    in_tree = _PACKAGE / "sim" / "__pycache__"
+    if os.access(in_tree if in_tree.exists() else in_tree.parent, os.W_OK):
+        return in_tree
+    user = os.environ.get("SHARED_ENV_CACHE_DIR") or os.path.join(
+        os.path.expanduser("~"), ".cache", "shared_env"
+    )
+    return Path(user)
+
+
+def kernel_compiled() -> bool:
+    """Whether this machine has run the kernel of these sources before, so that its compiled
+    code loads from the cache (always True with ``NUMBA_DISABLE_JIT``). The command line says
+    when it is False that the first run compiles (about 2 minutes)."""
+    if numba.config.DISABLE_JIT:
+        return True
+    return (_marker_folder() / f"kernel-{_STAMP[:16]}.compiled").exists()
+
+
+def _mark_compiled() -> None:
+    """Leave the marker :func:`kernel_compiled` looks for (once per process; best effort)."""
+    if _MARKED:
+        return
+    _MARKED.append(True)
+    folder = _marker_folder()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / f"kernel-{_STAMP[:16]}.compiled").touch()
+    except OSError:
+        pass
 
 
 def _njit(**options):
@@ -174,4 +213,5 @@ def direct(function: Callable[..., Any], *example_args: Any) -> Callable[..., An
     signature = tuple(numba.typeof(arg) for arg in example_args)
     if signature not in overloads:
         function.compile(signature)
+    _mark_compiled()
     return overloads[signature].entry_point
