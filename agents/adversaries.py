@@ -46,6 +46,8 @@ class PersistentTurn(StatefulOperator):
         strength: held deflection magnitude in (0, 1].
     """
 
+    batches_exactly = True
+
     def __init__(
         self,
         approach: BaseOperator | None = None,
@@ -92,6 +94,8 @@ class TowardObstacle(BaseOperator):
         gain: deflection per radian of the centre's bearing (observation index 8), > 0.
     """
 
+    batches_exactly = True
+
     def __init__(self, gain: float = 5.0, seed: int | None = None) -> None:
         super().__init__(seed)
         self.gain = check_range("gain", gain, 1e-12, math.inf)
@@ -115,6 +119,8 @@ class BangBang(StatefulOperator):
         amplitude: deflection magnitude in (0, 1].
         dt: the env's control period (s).
     """
+
+    batches_exactly = True
 
     def __init__(
         self,
@@ -153,6 +159,8 @@ class Mirror(Wrapper):
         inner: the operator mirrored (default :class:`GoalSeeking`).
     """
 
+    batches_exactly = True
+
     def __init__(self, inner: BaseOperator | None = None, seed: int | None = None) -> None:
         super().__init__(inner if inner is not None else GoalSeeking(), seed)
 
@@ -165,6 +173,8 @@ class RandomOperator(StatefulOperator):
 
     A batch seeded s draws env i's actions as a single operator seeded s + i would.
     """
+
+    batches_exactly = True
 
     def step_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         return np.array([rng.uniform(-1.0, 1.0) for rng in self.rngs])

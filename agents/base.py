@@ -34,10 +34,12 @@ class BaseOperator:
     """
 
     #: Whether this class acts on a batch of N envs exactly as N copies acting one env each
-    #: would (env i as the copy reset with the i-th seed). False where a batched computation
-    #: cannot reproduce one-row calls bit for bit (a torch policy: batched matrix products
-    #: round differently, and sampling draws one stream for the batch).
-    batches_exactly = True
+    #: would (env i as the copy reset with the i-th seed). A claim each class makes in its own
+    #: body (``batches_exactly = True``): a subclass that does not repeat it is not trusted to
+    #: batch exactly, since it may draw from ``self.rng`` for the whole batch or keep state the
+    #: base class does not know of. Never true of a torch policy (batched matrix products round
+    #: differently, and sampling draws one stream for the batch).
+    batches_exactly = False
 
     def __init__(self, seed: int | None = None) -> None:
         self.rng = np.random.default_rng(seed)
@@ -55,7 +57,7 @@ class BaseOperator:
         held object with ``act_batch`` but no such property counts as not batching exactly. The
         benchmark steps a cell's seeds as one batch only then
         (:func:`shared_env.analysis.benchmark.cell_episodes`)."""
-        if not type(self).batches_exactly:
+        if not type(self).__dict__.get("batches_exactly", False):
             return False
         held = (value for value in vars(self).values() if hasattr(value, "act_batch"))
         return all(getattr(operator, "batch_matches_single", False) for operator in held)
@@ -129,6 +131,10 @@ class StatefulOperator(BaseOperator):
         if seed is not None:
             self.seed_value = seed if isinstance(seed, (int, np.integer)) else tuple(seed)
             self.n_envs = None
+        elif isinstance(self.seed_value, tuple):
+            # Seeds per env belong to the batch they were given for; a batch of another size
+            # after an unseeded reset draws its streams from self.rng.
+            self.seed_value = None
         self._restart = True
 
     def episode_starts(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:

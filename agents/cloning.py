@@ -69,6 +69,8 @@ class KeyedOperator(StatefulOperator):
         u_h_max: the env's U_h; dt: its control period.
     """
 
+    batches_exactly = True
+
     def __init__(
         self,
         inner: BaseOperator,

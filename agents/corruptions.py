@@ -43,6 +43,8 @@ class Noisy(Wrapper):
         seed: seed of the corruption's random streams.
     """
 
+    batches_exactly = True
+
     def __init__(self, inner: BaseOperator, eps: float = NOISY_REDDY_2018, seed: int | None = None):
         super().__init__(inner, seed)
         self.eps = check_range("eps", eps, 0.0, 1.0)
@@ -69,6 +71,8 @@ class Laggy(Wrapper):
         dt: the env's control period (s); the env's default is 0.05.
         seed: seed of the corruption's random streams.
     """
+
+    batches_exactly = True
 
     def __init__(
         self, inner: BaseOperator, p: float = 0.5, dt: float = 0.05, seed: int | None = None
@@ -123,6 +127,8 @@ class Delayed(Wrapper):
         dt: the env's control period (s); the env's default is 0.05.
     """
 
+    batches_exactly = True
+
     def __init__(
         self, inner: BaseOperator, tau: float = 0.2, dt: float = 0.05, seed: int | None = None
     ) -> None:
@@ -170,6 +176,8 @@ class Attention(Wrapper):
         dt: the env's control period (s).
         seed: seed of the chain's random streams.
     """
+
+    batches_exactly = True
 
     def __init__(
         self,
@@ -234,6 +242,8 @@ class Tremor(Wrapper):
         seed: seed of the phases.
     """
 
+    batches_exactly = True
+
     def __init__(
         self,
         inner: BaseOperator,
@@ -291,6 +301,8 @@ class JoystickShaping(Wrapper):
         levels: quantisation steps per unit deflection, integer >= 0 (0: none).
         dt: the env's control period (s).
     """
+
+    batches_exactly = True
 
     def __init__(
         self,

@@ -49,6 +49,8 @@ class Waypoints(StatefulOperator):
         u_h_max: U_h of the env (rad/s).
     """
 
+    batches_exactly = True
+
     def __init__(
         self,
         points: Sequence[Sequence[float]],
@@ -159,6 +161,8 @@ class FajenWarren(StatefulOperator):
         u_h_max: U_h of the env (rad/s).
         dt: the env's control period (s).
     """
+
+    batches_exactly = True
 
     def __init__(
         self,

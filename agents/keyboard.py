@@ -143,6 +143,8 @@ class KeyboardRamp(BaseOperator):
         dt: control period of the env (s).
     """
 
+    batches_exactly = True
+
     def __init__(
         self,
         schedule: KeySchedule | Iterable[Sequence[Any]] | None = None,

@@ -23,6 +23,8 @@ from shared_env.sim.layout import ObservationSpec
 class Idle(BaseOperator):
     """u_h = 0: the operator lets go (Property 1 of the paper)."""
 
+    batches_exactly = True
+
     def act_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         return np.zeros(obs.shape[0])
 
@@ -43,6 +45,8 @@ class GoalSeeking(StatefulOperator):
         reaction_delay: tau (s), >= 0.
         dt: the env's control period (s), used for the delay.
     """
+
+    batches_exactly = True
 
     def __init__(
         self,
@@ -79,6 +83,8 @@ class GoalSeeking(StatefulOperator):
 class Crossover(GoalSeeking):
     """:class:`GoalSeeking` with a human reaction delay, by default 0.2 s (crossover model)."""
 
+    batches_exactly = True
+
     def __init__(
         self,
         gain: float = 2.0,
@@ -103,6 +109,8 @@ class WorstCaseAdversary(BaseOperator):
     Args:
         aim_gain: deflection per radian of bearing error while aiming at the obstacle.
     """
+
+    batches_exactly = True
 
     def __init__(self, aim_gain: float = 5.0, seed: int | None = None) -> None:
         super().__init__(seed)

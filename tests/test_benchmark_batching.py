@@ -4,6 +4,7 @@ seed: the same columns, goal events, last info and metrics, bit for bit."""
 from __future__ import annotations
 
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from hypothesis import strategies as st
 
 import shared_env.analysis.benchmark as benchmark
 from agents import OPERATORS as NAMED_OPERATORS
-from agents import Noisy, make_operator
+from agents import GoalSeeking, Noisy, make_operator
 from agents.base import BaseOperator, env_generators
 from agents.sb3 import PPOOperator
 from shared_env.analysis.benchmark import Sweep, cell_episodes, deterministic_columns, run_cell
@@ -143,6 +144,8 @@ class SharedStream(BaseOperator):
     """Claims to batch exactly but draws the whole batch from one stream: env i of a batch is
     not the operator reset with seed i."""
 
+    batches_exactly = True
+
     def act_batch(self, obs, info):
         return self.rng.uniform(-1.0, 1.0, obs.shape[0])
 
@@ -254,3 +257,70 @@ def test_cell_episodes_steps_a_vector_env_only_for_operators_that_batch(monkeypa
     cell_episodes(cell, Opaque(operator_factory("worst-case", config)))
     cell_episodes(cell, OneRowPolicy())
     assert made == [3]
+
+
+class Jitter(BaseOperator):
+    """A user's operator drawing the batch from ``self.rng``; it does not claim to batch."""
+
+    def act_batch(self, obs, info):
+        return self.rng.uniform(-1.0, 1.0, obs.shape[0])
+
+
+class OffsetSeeker(GoalSeeking):
+    """A user's subclass of a batching operator with state of its own, set at reset."""
+
+    def reset(self, seed=None):
+        super().reset(seed)
+        self.bias = np.random.default_rng(seed).uniform(-0.3, 0.3)
+
+    def step_batch(self, obs, info):
+        return super().step_batch(obs, info) + self.bias
+
+
+def test_a_class_batches_only_if_it_says_so_itself():
+    """Subclasses inherit no claim: a user's operator takes the single-env path, rows unchanged."""
+    assert not Jitter().batch_matches_single and not OffsetSeeker().batch_matches_single
+    assert GoalSeeking().batch_matches_single
+    (cell,) = Sweep.build(("harmonic",), ("custom",), ("paper-room",), (0, 1, 2)).cells()
+    for made in (Jitter, OffsetSeeker):
+        rows = run_cell(cell, lambda name, config, made=made: made())
+        reference = run_cell(cell, lambda name, config, made=made: Opaque(made()))
+        dump = lambda rows: json.dumps(deterministic_columns(rows), sort_keys=True)  # noqa: E731
+        assert dump(rows) == dump(reference)
+
+
+def test_same_step_autoreset_is_refused():
+    vector = SharedControlVectorEnv(2, config={"guarantees": "ignore"}, autoreset_mode="SameStep")
+    with pytest.raises(ValueError, match="autoreset_mode='SameStep' is invalid"):
+        run_batch_episodes(vector, make_operator("idle"), [0, 1])
+
+
+def test_seeds_per_env_then_an_unseeded_reset_and_another_batch_size():
+    config = EnvConfig.from_mapping({"max_steps": 30, "guarantees": "ignore"})
+    operator = make_operator("noisy(inner=random)")
+    run_batch_episodes(SharedControlVectorEnv(3, config=config), operator, [1, 2, 3])
+    trajectory = run_episode(SharedControlEnv(config=config), operator)
+    assert len(trajectory) == 30
+
+
+def test_episode_columns_hand_out_copies():
+    config = EnvConfig.from_mapping({"max_steps": 20, "guarantees": "ignore"})
+    (episode,) = run_batch_episodes(
+        SharedControlVectorEnv(1, config=config), make_operator("goal-seeking"), [0]
+    )
+    episode.column("u_h")[:] = 99.0
+    assert not np.any(episode.column("u_h") == 99.0)
+
+
+class Warns(BaseOperator):
+    batches_exactly = True
+
+    def act_batch(self, obs, info):
+        warnings.warn("operator says something", UserWarning, stacklevel=1)
+        return np.zeros(obs.shape[0])
+
+
+def test_warnings_of_a_batched_operator_reach_the_caller():
+    (cell,) = Sweep.build(("none",), ("w",), ("paper-room",), (0, 1), base={"max_steps": 5}).cells()
+    with pytest.warns(UserWarning, match="operator says something"):
+        cell_episodes(cell, Warns())

@@ -437,18 +437,20 @@ def cell_episodes(cell: Cell, operator: Any) -> list[Any]:
     config = cell.config()
     scenario = parse_scenario(cell.scenario)
     seeds = [int(seed) for seed in cell.seeds]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        if getattr(operator, "batch_matches_single", False):
-            episodes: list[Any] = []
-            for first in range(0, len(seeds), BATCH_SEEDS):
-                batch = seeds[first : first + BATCH_SEEDS]
+    if getattr(operator, "batch_matches_single", False):
+        episodes: list[Any] = []
+        for first in range(0, len(seeds), BATCH_SEEDS):
+            batch = seeds[first : first + BATCH_SEEDS]
+            with warnings.catch_warnings():  # the guarantee report: rows carry guarantees_hold
+                warnings.simplefilter("ignore")
                 env = SharedControlVectorEnv(
                     len(batch), scenario=scenario, filter=cell.filter, config=config, parallel=False
                 )
-                episodes.extend(run_batch_episodes(env, operator, batch))
-                env.close()
-            return episodes
+            episodes.extend(run_batch_episodes(env, operator, batch))
+            env.close()
+        return episodes
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
         single = SharedControlEnv(scenario=scenario, filter=cell.filter, config=config)
     episodes = [run_episode(single, operator, seed=seed) for seed in seeds]
     single.close()

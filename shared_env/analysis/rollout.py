@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from gymnasium.vector import AutoresetMode
 
 from shared_env.env import SharedControlEnv
 from shared_env.sim.layout import INFO_OUTPUTS, RECORDED_KEYS, STATE_INFO, output_column
@@ -128,8 +129,8 @@ class EpisodeColumns(EpisodeStart):
         return len(self.columns.get("t", ()))
 
     def column(self, key: str) -> np.ndarray:
-        """The values of one recorded key over the steps."""
-        return self.columns[key]
+        """The values of one recorded key over the steps (a new array, as from a Trajectory)."""
+        return self.columns[key].copy()
 
     @property
     def records(self) -> list[dict[str, Any]]:
@@ -164,6 +165,11 @@ def run_batch_episodes(
     n = env.num_envs
     if len(seeds) != n:
         raise ValueError(f"seeds has {len(seeds)} entries: expected num_envs={n}")
+    if env.autoreset_mode != AutoresetMode.NEXT_STEP:
+        raise ValueError(
+            f"autoreset_mode={env.autoreset_mode.value!r} is invalid: run_batch_episodes reads "
+            "each episode's last step after it, which SameStep has already replaced; use NextStep"
+        )
     seeds = [int(seed) for seed in seeds]
     obs, infos = env.reset(seed=seeds)
     if hasattr(operator, "reset"):
