@@ -92,18 +92,17 @@ class CompiledFilter:
         return omega, filter_step_from_outputs(a.outputs[0], a.fstate[0], omega, u_h)
 
 
-_ENTRIES: dict[str, Any] = {}
+_FILTER_CALL: list[Any] = []
 
 
 def _filter_call(a: Any) -> Any:
     """The compiled entry of :func:`shared_env.sim.kernel.filter_call` (one signature: every
     state comes from ``kernel.allocate``), made on the first direct call in the process."""
-    entry = _ENTRIES.get("filter_call")
-    if entry is None:
+    if not _FILTER_CALL:
         from shared_env.sim import kernel as K
 
-        entry = _ENTRIES["filter_call"] = direct(K.filter_call, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, a)
-    return entry
+        _FILTER_CALL.append(direct(K.filter_call, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, a))
+    return _FILTER_CALL[0]
 
 
 #: The FilterStep fields read from the output row, by kind: (field, output column).

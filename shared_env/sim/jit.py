@@ -48,6 +48,13 @@ def kernel_source_stamp() -> str:
 _STAMP = kernel_source_stamp()
 
 
+def _user_cache_dir() -> str:
+    """The cache folder outside the tree: ``$SHARED_ENV_CACHE_DIR`` or ``~/.cache/shared_env``."""
+    return os.environ.get("SHARED_ENV_CACHE_DIR") or os.path.join(
+        os.path.expanduser("~"), ".cache", "shared_env"
+    )
+
+
 def _install_cache_locator() -> None:
     try:
         from numba.core import caching
@@ -67,9 +74,7 @@ def _install_cache_locator() -> None:
             self._py_file = py_file
             self._lineno = py_func.__code__.co_firstlineno
             in_tree = os.path.join(os.path.dirname(py_file), "__pycache__")
-            user = os.environ.get("SHARED_ENV_CACHE_DIR") or os.path.join(
-                os.path.expanduser("~"), ".cache", "shared_env"
-            )
+            user = _user_cache_dir()
             subpath = self.get_suitable_cache_subpath(py_file)
             self._in_tree = in_tree
             self._user = os.path.join(user, subpath)
@@ -118,10 +123,7 @@ def _marker_folder() -> Path:
     in_tree = _PACKAGE / "sim" / "__pycache__"
     if os.access(in_tree if in_tree.exists() else in_tree.parent, os.W_OK):
         return in_tree
-    user = os.environ.get("SHARED_ENV_CACHE_DIR") or os.path.join(
-        os.path.expanduser("~"), ".cache", "shared_env"
-    )
-    return Path(user)
+    return Path(_user_cache_dir())
 
 
 def kernel_compiled() -> bool:
