@@ -56,23 +56,87 @@ def test_every_env_is_stepped_once_when_threads_share_the_counters():
     alone.reset(seed=0)
     state = shared.state
     actions = np.random.default_rng(2).uniform(-1, 1, 400)
-    entry = state.entry(K.batch_chunks, T.new_counters(), 400, actions, 0, state.arrays)
+    entry = state.entry(
+        K.batch_chunks, T.NO_SIGNAL, T.new_counters(), 400, 0, actions, 0, state.arrays
+    )
     for _ in range(60):
-        counters = T.new_counters()
+        counters = T.new_counters(4)  # four ranges of 100 envs, one per thread's home
         workers = [
-            threading.Thread(target=entry, args=(counters, 3, actions, 0, state.arrays))
-            for _ in range(3)
+            threading.Thread(
+                target=entry, args=(T.NO_SIGNAL, counters, 3, home, actions, 0, state.arrays)
+            )
+            for home in (1, 2, 3)
         ]
         for worker in workers:
             worker.start()
-        entry(counters, 3, actions, 0, state.arrays)
+        entry(T.NO_SIGNAL, counters, 3, 0, actions, 0, state.arrays)
         for worker in workers:
             worker.join()
-        assert counters[0] >= 400 and counters[1] == 400
+        assert np.all(counters[:4] >= 100) and counters[4] == 400
         alone.state.step_all(actions, False, parallel=False)
         assert np.array_equal(state.fstate, alone.state.fstate, equal_nan=True)
         assert np.array_equal(state.obs, alone.state.obs)
         assert np.array_equal(state.done, alone.state.done)
+
+
+@pytest.mark.parametrize("home", [0, 1, 2])
+def test_a_call_from_any_home_steps_every_range_once(home):
+    config = {"guarantees": "ignore", "max_steps": 30}
+    shared, alone = (SharedControlVectorEnv(101, scenario="random", config=config) for _ in "ab")
+    shared.reset(seed=3)
+    alone.reset(seed=3)
+    state = shared.state
+    actions = np.random.default_rng(4).uniform(-1, 1, 101)
+    entry = state.entry(
+        K.batch_chunks, T.NO_SIGNAL, T.new_counters(), 101, 0, actions, 0, state.arrays
+    )
+    for _ in range(40):
+        counters = T.new_counters(3)  # ranges of 33, 34 and 34 envs
+        entry(T.NO_SIGNAL, counters, 5, home, actions, 0, state.arrays)
+        assert counters[0] >= 33 and counters[1] >= 34 and counters[2] >= 34
+        assert counters[3] == 101
+        alone.state.step_all(actions, False, parallel=False)
+        assert np.array_equal(state.obs, alone.state.obs)
+        assert np.array_equal(state.fstate, alone.state.fstate, equal_nan=True)
+
+
+def test_the_kernel_bumps_the_signal_once_per_call_and_an_empty_one_not_at_all():
+    vec = SharedControlVectorEnv(70, config={"guarantees": "ignore"})
+    vec.reset(seed=0)
+    state = vec.state
+    actions = np.zeros(70)
+    entry = state.entry(
+        K.batch_chunks, T.NO_SIGNAL, T.new_counters(), 70, 0, actions, 0, state.arrays
+    )
+    signal = np.zeros(1, dtype=np.int64)
+    for expected in (1, 2, 3):
+        entry(signal, T.new_counters(), 70, 0, actions, 0, state.arrays)
+        assert signal[0] == expected
+    entry(T.NO_SIGNAL, T.new_counters(), 70, 0, actions, 0, state.arrays)
+    assert T.NO_SIGNAL.shape == (0,) and signal[0] == 3
+
+
+def test_a_pool_step_wakes_its_workers_through_the_kernel_and_they_take_part():
+    pool = T.step_pool(2)
+    vec = SharedControlVectorEnv(40 * T.CHUNK, parallel=True, config={"guarantees": "ignore"})
+    vec.reset(seed=0)
+    before = int(pool._generation[0])
+    joined = []
+    work = T._Job.work
+
+    def recording(job, home, signal=T.NO_SIGNAL):
+        work(job, home, signal)
+        joined.append(home)
+
+    T._Job.work = recording
+    try:
+        for _ in range(50):
+            vec.step(np.zeros((40 * T.CHUNK, 1)))
+    finally:
+        T._Job.work = work
+    assert int(pool._generation[0]) == before + 50  # one bump per step, made by the kernel
+    assert joined.count(0) == 50
+    assert 1 in joined  # the worker saw the bump and stepped envs of its home range
 
 
 @numba.njit(nogil=True)
@@ -102,15 +166,15 @@ def test_fetch_add_hands_out_each_ticket_once_across_threads():
 def test_an_error_in_a_step_reaches_the_caller_and_the_pool_recovers():
     pool = T.step_pool(2)
 
-    def failing(counters):
+    def failing(counters, signal, home):
         raise RuntimeError("kernel failed")
 
     with pytest.raises(RuntimeError, match="kernel failed"):
         pool.run(failing, 100)
     done = []
 
-    def counting(counters):
-        counters[1] = 100
+    def counting(counters, signal, home):
+        counters[-1] = 100
         done.append(threading.current_thread().name)
 
     assert pool.run(counting, 100)
@@ -122,16 +186,16 @@ def test_a_busy_pool_declines_and_the_step_runs_on_the_calling_thread():
     entered = threading.Event()
     release = threading.Event()
 
-    def hold(counters):
+    def hold(counters, signal, home):
         entered.set()
         release.wait(10)
-        counters[1] = 1
+        counters[-1] = 1
 
     holder = threading.Thread(target=pool.run, args=(hold, 1))
     holder.start()
     try:
         assert entered.wait(10)
-        assert pool.run(lambda counters: None, 1) is False
+        assert pool.run(lambda counters, signal, home: None, 1) is False
         vec = SharedControlVectorEnv(num_envs=300, parallel=True, config={"guarantees": "ignore"})
         obs, *_ = vec.reset(seed=1)
         stepped, *_ = vec.step(np.zeros((300, 1)))  # falls back to one thread, no deadlock

@@ -637,16 +637,24 @@ def batch_env(i: int, actions, mode: int, a) -> None:
 
 
 @jit_entry
-def batch_chunks(counters, chunk: int, actions, mode: int, a) -> None:
-    """One control period of envs taken ``chunk`` at a time from a shared counter, with autoreset.
+def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a) -> None:
+    """One control period of envs taken ``chunk`` at a time from shared counters, with autoreset.
 
-    ``counters[0]`` is the first env not yet taken and ``counters[1]`` the number of envs
-    stepped; both start at 0. Each pass takes envs ``counters[0] .. + chunk - 1`` with an atomic
-    :func:`~shared_env.sim.jit.fetch_add` and steps them, until every env is taken. Called on one
-    thread it steps the whole batch; called at once on several threads (they share
-    ``counters``) each env is stepped exactly once, by whichever thread took it
-    (:mod:`shared_env.sim.threads`). Every env's step reads and writes only its own rows, so the
-    results do not depend on the threads.
+    The N envs are split into R = ``counters.shape[0] - 1`` equal ranges; ``counters[r]`` is how
+    many envs of range r have been taken and ``counters[R]`` how many envs have been stepped; all
+    start at 0. The caller works through the ranges starting at its ``home`` range: in each it
+    takes the next ``chunk`` envs with an atomic :func:`~shared_env.sim.jit.fetch_add` and steps
+    them, until that range is exhausted, then moves to the next range. Called on one thread
+    (R = 1) it steps the whole batch; called at once on several threads with different homes
+    (they share ``counters``, :mod:`shared_env.sim.threads`) each thread steps its own range,
+    so an env is stepped by the same thread step after step and its rows stay in that core's
+    cache, and a thread that finishes early takes the chunks another has not yet reached. Each
+    env is stepped exactly once, by whichever thread took it; every env's step reads and writes
+    only its own rows, so the results do not depend on the threads.
+
+    ``signal`` (int64, shape (1,) or (0,)): a counter to add 1 to before anything else, so that
+    threads polling it learn that the step has begun (:class:`shared_env.sim.threads.StepPool`);
+    empty for none.
 
     ``mode`` AUTORESET_NEXT_STEP: envs whose ``done`` flag is set are reset instead of stepped
     (their action is ignored, reward 0, not terminated). AUTORESET_SAME_STEP: envs that end
@@ -658,15 +666,22 @@ def batch_chunks(counters, chunk: int, actions, mode: int, a) -> None:
     (about 160 machine words, passed by value) is pushed once per env-step (to
     :func:`step_env`) rather than twice.
     """
+    if signal.shape[0] > 0:
+        fetch_add(signal, 0, 1)
     n = actions.shape[0]
-    while True:
-        start = fetch_add(counters, 0, chunk)
-        if start >= n:
-            return
-        stop = min(n, start + chunk)
-        for i in range(start, stop):
-            batch_env(i, actions, mode, a)
-        fetch_add(counters, 1, stop - start)
+    ranges = counters.shape[0] - 1
+    for k in range(ranges):
+        r = (home + k) % ranges
+        low = r * n // ranges
+        high = (r + 1) * n // ranges
+        while True:
+            start = low + fetch_add(counters, r, chunk)
+            if start >= high:
+                break
+            stop = min(high, start + chunk)
+            for i in range(start, stop):
+                batch_env(i, actions, mode, a)
+            fetch_add(counters, ranges, stop - start)
 
 
 @jit_entry

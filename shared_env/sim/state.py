@@ -34,7 +34,7 @@ from shared_env.sim.layout import (
     make_params,
     output_column,
 )
-from shared_env.sim.threads import CHUNK, new_counters, step_pool, step_threads
+from shared_env.sim.threads import CHUNK, NO_SIGNAL, new_counters, step_pool, step_threads
 
 _ZONE_CODES = {name: code for code, name in enumerate(ZONE_NAMES)}
 #: Info keys by how they are read from their output column.
@@ -205,15 +205,17 @@ class KernelState:
         if self.compiled:
             actions = np.ascontiguousarray(actions, dtype=np.float64)
             arrays = self.arrays
-            entry = self.entry(K.batch_chunks, new_counters(), self.n_envs, actions, mode, arrays)
+            entry = self.entry(
+                K.batch_chunks, NO_SIGNAL, new_counters(), self.n_envs, 0, actions, mode, arrays
+            )
             threads = step_threads() if parallel and self.n_envs > CHUNK else 1
 
-            def run_chunks(counters: np.ndarray) -> None:
-                entry(counters, CHUNK, actions, mode, arrays)
+            def run_chunks(counters: np.ndarray, signal: np.ndarray, home: int) -> None:
+                entry(signal, counters, CHUNK, home, actions, mode, arrays)
 
             # A pool busy with another thread's step declines; then this thread steps alone.
             if threads < 2 or not step_pool(threads).run(run_chunks, self.n_envs):
-                entry(new_counters(), self.n_envs, actions, mode, arrays)
+                entry(NO_SIGNAL, new_counters(), self.n_envs, 0, actions, mode, arrays)
             if np.count_nonzero(self.status):
                 for i in np.flatnonzero(self.status):
                     raise_for_status(int(self.status[i]), self.scenarios[i], self.spec[i])

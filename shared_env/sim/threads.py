@@ -1,15 +1,18 @@
 """Run a batch step on several threads that share out the envs as they come free.
 
 The batch kernel (:func:`shared_env.sim.kernel.batch_chunks`) takes envs a chunk at a time from
-a shared counter with an atomic add and releases the GIL, and every env's step touches only its
+shared counters with an atomic add and releases the GIL, and every env's step touches only its
 own rows. :class:`StepPool` keeps ``threads - 1`` worker threads; a step wakes them and calls
 the kernel on the calling thread too, so each thread keeps taking chunks until none is left,
-with no Python (and no GIL) between chunks. The caller then waits only for the chunks already
-taken: a worker that the OS has descheduled (another process holds its core) delays the step by
-at most the chunk it holds, and a worker that wakes late finds nothing left, where a loop split
-evenly over the threads waited for the slowest thread's whole share (which made numba's
-``prange`` 10x slower than one thread on a busy machine). Results do not depend on which thread
-steps an env.
+with no Python (and no GIL) between chunks. The envs are split into one range per thread: each
+thread starts on its own range (its home), so an env is stepped by the same thread step after
+step and its rows stay in that core's cache, and moves on to the other ranges when its own is
+done. The caller then waits only for the chunks already taken: a worker that the OS has
+descheduled (another process holds its core) delays the step by at most the chunk it holds,
+and a worker that wakes late finds its range taken by the others, where a loop split evenly
+over the threads waited for the slowest thread's whole share (which made numba's ``prange``
+10x slower than one thread on a busy machine). Results do not depend on which thread steps an
+env.
 
 One pool per thread count is made on first use and shared by every vector env of the process
 (a forked child makes its own); a step that finds the pool busy (another Python thread is
@@ -39,8 +42,15 @@ CHUNK = 32
 WORKER_POLLS = 40_000
 CALLER_POLLS = 200_000
 
-#: ``run(counters)`` calls the batch kernel with the step's shared counters.
-KernelCall = Callable[[np.ndarray], Any]
+#: ``call(counters, signal, home)`` calls the batch kernel with the step's shared counters
+#: (:func:`new_counters`) from the thread's ``home`` range. ``signal`` is the pool's generation
+#: counter (int64, shape (1,)) on the stepping thread and an empty array on a worker: the kernel
+#: adds 1 to it when it starts, in compiled code without the GIL, which is what tells the
+#: polling workers that a step has begun (see :class:`StepPool`).
+KernelCall = Callable[[np.ndarray, np.ndarray, int], Any]
+
+#: The ``signal`` of a call that starts nothing (a worker's, or a step on one thread).
+NO_SIGNAL = np.zeros(0, dtype=np.int64)
 
 
 def usable_cores() -> int:
@@ -69,29 +79,30 @@ def poll_until(counters, index: int, target: int, polls: int) -> bool:
     return False
 
 
-def new_counters() -> np.ndarray:
-    """The counters one batch step shares between threads: [next env to take, envs stepped]."""
-    return np.zeros(2, dtype=np.int64)
+def new_counters(ranges: int = 1) -> np.ndarray:
+    """The counters one batch step shares between threads: envs taken from each of ``ranges``
+    ranges, then envs stepped (the last entry)."""
+    return np.zeros(ranges + 1, dtype=np.int64)
 
 
 class _Job:
     """One batch step: the kernel call, its counters and a signal once every env is stepped."""
 
-    def __init__(self, call: KernelCall, n_envs: int) -> None:
+    def __init__(self, call: KernelCall, n_envs: int, ranges: int) -> None:
         self.call = call
         self.n_envs = n_envs
-        self.counters = new_counters()
+        self.counters = new_counters(ranges)
         self.all_done = threading.Event()
         self.error: BaseException | None = None
 
-    def work(self) -> None:
+    def work(self, home: int, signal: np.ndarray = NO_SIGNAL) -> None:
         try:
-            self.call(self.counters)
+            self.call(self.counters, signal, home)
         except BaseException as error:  # noqa: BLE001 - re-raised on the stepping thread
             self.error = error
             self.all_done.set()
             return
-        if self.counters[1] >= self.n_envs:
+        if self.counters[-1] >= self.n_envs:
             self.all_done.set()
 
 
@@ -102,6 +113,13 @@ class StepPool:
     its last step and then sleeps on its semaphore, which the next step releases only for
     workers that said they sleep. The stepping thread, once no chunk is left, polls for the
     chunks still being stepped before it sleeps on the step's event.
+
+    The bump is made by the kernel call itself, once it has released the GIL: a worker that sees
+    it returns from its compiled poll into Python and so needs the GIL. Bumped from Python, the
+    stepping thread still held the GIL at that moment, and the worker slept on the GIL's
+    condition variable until woken, 50-100 us on these virtual machines, which cost the whole
+    gain of a second thread at N = 1024. A worker that goes to sleep just as a step starts misses
+    that step (the stepping thread takes its chunks) and is woken for the next.
     """
 
     def __init__(self, threads: int) -> None:
@@ -128,7 +146,7 @@ class StepPool:
             seen = int(self._generation[0])
             job = self._job
             if job is not None:
-                job.work()
+                job.work(index + 1)
 
     def run(self, call: KernelCall, n_envs: int) -> bool:
         """Step ``n_envs`` envs through ``call`` on the pool's threads.
@@ -138,14 +156,14 @@ class StepPool:
         if not self._busy.acquire(blocking=False):
             return False
         try:
-            job = _Job(call, n_envs)
+            job = _Job(call, n_envs, self.threads)
             self._job = job
-            self._generation[0] += 1
             for index, sleeping in enumerate(self._sleeping):
                 if sleeping:
                     self._wake[index].release()
-            job.work()
-            if job.error is None and not poll_until(job.counters, 1, n_envs, CALLER_POLLS):
+            job.work(0, self._generation)
+            stepped = self.threads
+            if job.error is None and not poll_until(job.counters, stepped, n_envs, CALLER_POLLS):
                 job.all_done.wait()
             self._job = None
             if job.error is not None:
