@@ -406,7 +406,7 @@ def remember(i: int, mx: float, my: float, mth: float, a) -> None:
     history[i, head, 0] = mx
     history[i, head, 1] = my
     history[i, head, 2] = fstate[i, S.T]
-    istate[i, I.HIST_HEAD] = (head + 1) % size_m
+    istate[i, I.HIST_HEAD] = head + 1 if head + 1 < size_m else 0  # (head + 1) % m
     istate[i, I.HIST_COUNT] = min(istate[i, I.HIST_COUNT] + 1, size_m)
 
 
@@ -600,13 +600,19 @@ def advance(i: int, u_h: float, omega_command: float, a) -> None:
     write_observation(i, a)
 
 
-@jit_entry
-def step_env(i: int, action: float, a) -> None:
+@jit
+def control_period(i: int, action: float, a) -> None:
     """One full control period of env i with a compiled filter; action in [-1, 1] (clipped)."""
     u_h = a.params[P.U_H] * min(1.0, max(-1.0, action))
     measure(i, a)
     omega = filter_step(i, u_h, a)
     advance(i, u_h, omega, a)
+
+
+@jit_entry
+def step_env(i: int, action: float, a) -> None:
+    """:func:`control_period` as an entry point of its own (the single env's step)."""
+    control_period(i, action, a)
 
 
 @jit
@@ -626,7 +632,7 @@ def batch_env(i: int, actions, mode: int, a) -> None:
         status[i] = reset_episode(i, a)
         done[i] = 0
         return
-    step_env(i, actions[i], a)
+    control_period(i, actions[i], a)
     ended = a.outputs[i, O.TERMINATED] != 0.0 or a.outputs[i, O.TRUNCATED] != 0.0
     done[i] = 1 if ended else 0
     if ended and mode == AUTORESET_SAME_STEP:
