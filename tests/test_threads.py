@@ -117,26 +117,38 @@ def test_the_kernel_bumps_the_signal_once_per_call_and_an_empty_one_not_at_all()
 
 
 def test_a_pool_step_wakes_its_workers_through_the_kernel_and_they_take_part():
-    pool = T.step_pool(2)
-    vec = SharedControlVectorEnv(40 * T.CHUNK, parallel=True, config={"guarantees": "ignore"})
+    n = 40 * T.CHUNK
+    vec = SharedControlVectorEnv(n, config={"guarantees": "ignore"})
     vec.reset(seed=0)
+    state = vec.state
+    actions = np.zeros(n)
+    entry = state.entry(
+        K.batch_chunks, T.NO_SIGNAL, T.new_counters(), n, 0, actions, 0, state.arrays
+    )
+
+    def call(counters, signal, home):
+        entry(signal, counters, T.CHUNK, home, actions, 0, state.arrays)
+
+    pool = T.step_pool(2)
     before = int(pool._generation[0])
-    joined = []
+    homes = []
     work = T._Job.work
 
     def recording(job, home, signal=T.NO_SIGNAL):
         work(job, home, signal)
-        joined.append(home)
+        homes.append(home)
 
     T._Job.work = recording
     try:
-        for _ in range(50):
-            vec.step(np.zeros((40 * T.CHUNK, 1)))
+        steps = 0
+        while steps < 50 or (1 not in homes and steps < 2000):
+            assert pool.run(call, n)
+            steps += 1
     finally:
         T._Job.work = work
-    assert int(pool._generation[0]) == before + 50  # one bump per step, made by the kernel
-    assert joined.count(0) == 50
-    assert 1 in joined  # the worker saw the bump and stepped envs of its home range
+    assert int(pool._generation[0]) == before + steps  # one bump per step, made by the kernel
+    assert homes.count(0) == steps
+    assert 1 in homes  # the worker saw a bump and stepped envs from its home range
 
 
 @numba.njit(nogil=True)

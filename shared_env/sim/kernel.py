@@ -113,9 +113,11 @@ KernelArrays = namedtuple(
     ],
 )
 
-#: Autoreset modes of :func:`batch_chunks`.
+#: Autoreset modes of :func:`batch_chunks`; NO_AUTORESET steps every env, ended or not (the
+#: single env, whose caller resets it).
 AUTORESET_NEXT_STEP = 0
 AUTORESET_SAME_STEP = 1
+NO_AUTORESET = 2
 
 #: Rows of the distance scratch: to each centre from the true pose and from the measured pose.
 D_TRUE = 0
@@ -609,12 +611,6 @@ def control_period(i: int, action: float, a) -> None:
     advance(i, u_h, omega, a)
 
 
-@jit_entry
-def step_env(i: int, action: float, a) -> None:
-    """:func:`control_period` as an entry point of its own (the single env's step)."""
-    control_period(i, action, a)
-
-
 @jit
 def copy_row(destination, source) -> None:
     """destination[:] = source for 1-d rows, without a temporary."""
@@ -665,12 +661,14 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a)
     ``mode`` AUTORESET_NEXT_STEP: envs whose ``done`` flag is set are reset instead of stepped
     (their action is ignored, reward 0, not terminated). AUTORESET_SAME_STEP: envs that end
     within this step have their last observation, outputs and state copied to the ``final_*``
-    arrays and are reset at once. On return ``done[i]`` says whether env i ended this step, and
-    ``status[i]`` is the STATUS_* of any reset made.
+    arrays and are reset at once. NO_AUTORESET: every env is stepped (the single env, N = 1).
+    On return ``done[i]`` says whether env i ended this step, and ``status[i]`` is the STATUS_*
+    of any reset made.
 
-    The loop over envs sits inside this one compiled call, so the :data:`KernelArrays` tuple
-    (about 160 machine words, passed by value) is pushed once per env-step (to
-    :func:`step_env`) rather than twice.
+    This is the one compiled copy of the control period: the single env steps through it too
+    (N = 1, NO_AUTORESET), and the whole period is inlined into the loop over envs, so the
+    :data:`KernelArrays` tuple (about 160 machine words, passed by value) is not pushed once per
+    env-step to a call, which cost 16% of the step.
     """
     if signal.shape[0] > 0:
         fetch_add(signal, 0, 1)

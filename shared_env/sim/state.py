@@ -88,6 +88,9 @@ class KernelState:
         self._params = make_params(config, safety_filter if self.compiled else None)
         self.max_obstacles = max(scenario.max_obstacles, 1)
         self._allocate()
+        #: The action and counters of :meth:`step_one`'s batch call over one env.
+        self._single_action = np.zeros(1)
+        self._single_counters = new_counters()
         self.scenarios: list[Scenario] = [scenario] * n_envs
         for i in range(n_envs):
             self.write_spec(i, scenario)
@@ -180,9 +183,24 @@ class KernelState:
         )
 
     def step_one(self, i: int, action: float) -> None:
-        """One control period of env i (compiled filter in the kernel, else the Python filter)."""
+        """One control period of env i (compiled filter in the kernel, else the Python filter).
+
+        With a compiled filter this is the batch kernel over a state of one env (i = 0), without
+        autoreset: the kernel's only compiled copy of the control period.
+        """
         if self.compiled:
-            self.call(K.step_env, int(i), float(action), self.arrays)
+            if self.n_envs != 1 or i != 0:
+                raise ValueError(
+                    f"step_one(i={i!r}) with a compiled filter steps a state of one env (i = 0); "
+                    f"this state has {self.n_envs}: use step_all"
+                )
+            single = self._single_action
+            single[0] = action
+            counters = self._single_counters
+            counters[:] = 0
+            self.call(
+                K.batch_chunks, NO_SIGNAL, counters, 1, 0, single, K.NO_AUTORESET, self.arrays
+            )
             return
         u_h = self.config.U_h * min(1.0, max(-1.0, action))
         K.measure(i, self.arrays)
