@@ -197,7 +197,7 @@ class KernelState:
             single = self._single_action
             single[0] = action
             counters = self._single_counters
-            counters[:] = 0
+            counters.fill(0)
             self.call(
                 K.batch_chunks, NO_SIGNAL, counters, 1, 0, single, K.NO_AUTORESET, self.arrays
             )
