@@ -47,6 +47,28 @@ def test_moves_to_the_faster_way_and_stays(fake):
     assert sum(ways) / len(ways) > 0.99
 
 
+class ColdStartState(FakeState):
+    """The first step after a switch of way costs four times as much (workers asleep, rows in
+    the other core's cache)."""
+
+    def step_all(self, actions, same_step, parallel) -> None:
+        cold = bool(self.ways) and self.ways[-1] != parallel
+        self.clock[0] += self.cost[parallel] * (4.0 if cold else 1.0)
+        self.ways.append(parallel)
+
+
+def test_a_trial_does_not_time_the_first_step_after_a_switch(monkeypatch):
+    clock = [0.0]
+    monkeypatch.setattr(schedule.time, "perf_counter", lambda: clock[0])
+    state = ColdStartState(clock)
+    state.cost = {False: 1.0, True: 0.6}
+    choice = ThreadChoice(PARALLEL_MIN_ENVS, None)
+    choice.adaptive = True
+    run(choice, state, 200)
+    ways = run(choice, state, 2000)
+    assert sum(ways) / len(ways) > 0.99
+
+
 def test_leaves_a_way_that_slows_down_within_a_few_steps(fake):
     choice, state = fake
     run(choice, state, 3000)  # parallel chosen, trials of serial now rare

@@ -20,7 +20,9 @@ from shared_env.sim.threads import step_threads
 
 #: Batch size from which stepping on several threads can pay.
 PARALLEL_MIN_ENVS = 256
-#: Steps of the other way per trial, and the first and the largest gap between trials (steps).
+#: Steps of the other way per trial (after one untimed step: the first step after a switch wakes
+#: the workers and moves the envs' rows between the cores' caches, and cost a parallel trial at
+#: N = 1024 as much as it would gain), and the first and the largest gap between trials (steps).
 TRIAL_STEPS = 2
 FIRST_GAP = 16
 MAX_GAP = 1024
@@ -53,6 +55,7 @@ class ThreadChoice:
         self._gap = FIRST_GAP
         self._until_trial = FIRST_GAP
         self._trial_left = 0
+        self._trial_warmup = False
         self._trial_total = 0.0
         self._home = self.parallel
         self._reference: float | None = None
@@ -73,6 +76,9 @@ class ThreadChoice:
             self._warm[way] = True
             return
         if self._trial_left:
+            if self._trial_warmup:
+                self._trial_warmup = False
+                return
             self._trial_total += seconds
             self._trial_left -= 1
             if self._trial_left == 0:
@@ -88,6 +94,7 @@ class ThreadChoice:
             self._home = way
             self.parallel = not way
             self._trial_left = TRIAL_STEPS
+            self._trial_warmup = True
             self._trial_total = 0.0
 
     def _end_trial(self, way: bool) -> None:
