@@ -15,7 +15,7 @@ from shared_env.config import EnvConfig
 from shared_env.filters import SafetyFilter
 from shared_env.scenarios import Scenario, make_scenario
 from shared_env.sim.actions import validate_actions
-from shared_env.sim.layout import O, ObservationSpec
+from shared_env.sim.layout import ObservationSpec
 from shared_env.sim.schedule import PARALLEL_MIN_ENVS, ThreadChoice
 from shared_env.sim.state import KernelState
 
@@ -170,14 +170,12 @@ class SharedControlVectorEnv(VectorEnv):
         actions = validate_actions(actions, self.num_envs)
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         state = self.state
-        self.threads.step(state, actions, same_step)
-        done = state.done != 0
-        ended = same_step and np.count_nonzero(done) > 0
-        final = done if ended else None
-        rewards = self._rewards(final)
-        terminated = self._column(O.TERMINATED, final) != 0.0
-        truncated = self._column(O.TRUNCATED, final) != 0.0
-        infos = state.infos()
+        returns = state.new_returns()
+        self.threads.step(state, actions, same_step, returns)
+        ended = same_step and np.count_nonzero(state.done) > 0
+        done = state.done != 0 if ended else None
+        rewards = returns.rewards if self.reward_fn is None else self._rewards(done)
+        infos = state.step_infos(returns)
         if ended:
             final_obs = np.full(self.num_envs, None, dtype=object)
             for i in np.flatnonzero(done):
@@ -186,19 +184,10 @@ class SharedControlVectorEnv(VectorEnv):
             infos["_final_obs"] = done
             infos["final_info"] = state.infos(state.final_outputs, state.final_fstate, done)
             infos["_final_info"] = done
-        return state.obs.copy(), rewards, terminated, truncated, infos
-
-    def _column(self, col: int, final: np.ndarray | None) -> np.ndarray:
-        """Output column ``col`` of every env (a new array); for the envs in ``final``, of
-        their ended episode."""
-        values = self.state.outputs[:, col]
-        if final is None:
-            return values.copy()
-        return np.where(final, self.state.final_outputs[:, col], values)
+        return returns.obs, rewards, returns.terminated, returns.truncated, infos
 
     def _rewards(self, final: np.ndarray | None) -> np.ndarray:
-        if self.reward_fn is None:
-            return self._column(O.REWARD, final)
+        """``reward_fn`` of every env's info; for the envs in ``final``, of their ended episode."""
         rewards = np.empty(self.num_envs)
         for i in range(self.num_envs):
             use_final = final is not None and final[i]

@@ -18,7 +18,7 @@ class FakeState:
         self.cost = {False: 2.0, True: 1.0}
         self.ways: list[bool] = []
 
-    def step_all(self, actions, same_step, parallel) -> None:
+    def step_all(self, actions, same_step, parallel, returns=None) -> None:
         self.clock[0] += self.cost[parallel]
         self.ways.append(parallel)
 
@@ -48,25 +48,40 @@ def test_moves_to_the_faster_way_and_stays(fake):
 
 
 class ColdStartState(FakeState):
-    """The first step after a switch of way costs four times as much (workers asleep, rows in
-    the other core's cache)."""
+    """The first step after a switch to a way in ``cold`` costs ``factor`` times as much (the
+    workers asleep, the rows in the other core's cache)."""
 
-    def step_all(self, actions, same_step, parallel) -> None:
-        cold = bool(self.ways) and self.ways[-1] != parallel
-        self.clock[0] += self.cost[parallel] * (4.0 if cold else 1.0)
+    def __init__(self, clock, cost, cold, factor) -> None:
+        super().__init__(clock)
+        self.cost = cost
+        self.cold = cold
+        self.factor = factor
+
+    def step_all(self, actions, same_step, parallel, returns=None) -> None:
+        switched = bool(self.ways) and self.ways[-1] != parallel and parallel in self.cold
+        self.clock[0] += self.cost[parallel] * (self.factor if switched else 1.0)
         self.ways.append(parallel)
 
 
-def test_a_trial_does_not_time_the_first_step_after_a_switch(monkeypatch):
+@pytest.mark.parametrize(
+    ("cost", "cold", "factor"),
+    [
+        ({False: 1.0, True: 0.7}, (True,), 8.0),  # only waking the workers is slow
+        ({False: 1.0, True: 0.9}, (False, True), 4.0),  # both ways, a 10% margin
+        ({False: 0.9, True: 1.0}, (False, True), 4.0),
+        ({False: 1.0, True: 0.8}, (False, True), 6.0),
+    ],
+)
+def test_the_first_step_after_a_switch_does_not_decide(monkeypatch, cost, cold, factor):
     clock = [0.0]
     monkeypatch.setattr(schedule.time, "perf_counter", lambda: clock[0])
-    state = ColdStartState(clock)
-    state.cost = {False: 1.0, True: 0.6}
+    state = ColdStartState(clock, cost, cold, factor)
     choice = ThreadChoice(PARALLEL_MIN_ENVS, None)
     choice.adaptive = True
     run(choice, state, 200)
     ways = run(choice, state, 2000)
-    assert sum(ways) / len(ways) > 0.99
+    faster = cost[True] < cost[False]
+    assert sum(way == faster for way in ways) / len(ways) > 0.98
 
 
 def test_leaves_a_way_that_slows_down_within_a_few_steps(fake):

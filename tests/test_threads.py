@@ -57,19 +57,28 @@ def test_every_env_is_stepped_once_when_threads_share_the_counters():
     state = shared.state
     actions = np.random.default_rng(2).uniform(-1, 1, 400)
     entry = state.entry(
-        K.batch_chunks, T.NO_SIGNAL, T.new_counters(), 400, 0, actions, 0, state.arrays
+        K.batch_chunks,
+        T.NO_SIGNAL,
+        T.new_counters(),
+        400,
+        0,
+        actions,
+        0,
+        state.arrays,
+        state.no_returns,
     )
     for _ in range(60):
         counters = T.new_counters(4)  # four ranges of 100 envs, one per thread's home
         workers = [
             threading.Thread(
-                target=entry, args=(T.NO_SIGNAL, counters, 3, home, actions, 0, state.arrays)
+                target=entry,
+                args=(T.NO_SIGNAL, counters, 3, home, actions, 0, state.arrays, state.no_returns),
             )
             for home in (1, 2, 3)
         ]
         for worker in workers:
             worker.start()
-        entry(T.NO_SIGNAL, counters, 3, 0, actions, 0, state.arrays)
+        entry(T.NO_SIGNAL, counters, 3, 0, actions, 0, state.arrays, state.no_returns)
         for worker in workers:
             worker.join()
         assert np.all(counters[:4] >= 100) and counters[4] == 400
@@ -88,11 +97,19 @@ def test_a_call_from_any_home_steps_every_range_once(home):
     state = shared.state
     actions = np.random.default_rng(4).uniform(-1, 1, 101)
     entry = state.entry(
-        K.batch_chunks, T.NO_SIGNAL, T.new_counters(), 101, 0, actions, 0, state.arrays
+        K.batch_chunks,
+        T.NO_SIGNAL,
+        T.new_counters(),
+        101,
+        0,
+        actions,
+        0,
+        state.arrays,
+        state.no_returns,
     )
     for _ in range(40):
         counters = T.new_counters(3)  # ranges of 33, 34 and 34 envs
-        entry(T.NO_SIGNAL, counters, 5, home, actions, 0, state.arrays)
+        entry(T.NO_SIGNAL, counters, 5, home, actions, 0, state.arrays, state.no_returns)
         assert counters[0] >= 33 and counters[1] >= 34 and counters[2] >= 34
         assert counters[3] == 101
         alone.state.step_all(actions, False, parallel=False)
@@ -106,13 +123,21 @@ def test_the_kernel_bumps_the_signal_once_per_call_and_an_empty_one_not_at_all()
     state = vec.state
     actions = np.zeros(70)
     entry = state.entry(
-        K.batch_chunks, T.NO_SIGNAL, T.new_counters(), 70, 0, actions, 0, state.arrays
+        K.batch_chunks,
+        T.NO_SIGNAL,
+        T.new_counters(),
+        70,
+        0,
+        actions,
+        0,
+        state.arrays,
+        state.no_returns,
     )
     signal = np.zeros(1, dtype=np.int64)
     for expected in (1, 2, 3):
-        entry(signal, T.new_counters(), 70, 0, actions, 0, state.arrays)
+        entry(signal, T.new_counters(), 70, 0, actions, 0, state.arrays, state.no_returns)
         assert signal[0] == expected
-    entry(T.NO_SIGNAL, T.new_counters(), 70, 0, actions, 0, state.arrays)
+    entry(T.NO_SIGNAL, T.new_counters(), 70, 0, actions, 0, state.arrays, state.no_returns)
     assert T.NO_SIGNAL.shape == (0,) and signal[0] == 3
 
 
@@ -123,11 +148,19 @@ def test_a_pool_step_wakes_its_workers_through_the_kernel_and_they_take_part():
     state = vec.state
     actions = np.zeros(n)
     entry = state.entry(
-        K.batch_chunks, T.NO_SIGNAL, T.new_counters(), n, 0, actions, 0, state.arrays
+        K.batch_chunks,
+        T.NO_SIGNAL,
+        T.new_counters(),
+        n,
+        0,
+        actions,
+        0,
+        state.arrays,
+        state.no_returns,
     )
 
     def call(counters, signal, home):
-        entry(signal, counters, T.CHUNK, home, actions, 0, state.arrays)
+        entry(signal, counters, T.CHUNK, home, actions, 0, state.arrays, state.no_returns)
 
     pool = T.step_pool(2)
     before = int(pool._generation[0])

@@ -113,6 +113,18 @@ KernelArrays = namedtuple(
     ],
 )
 
+#: The arrays a vector step hands to its caller, written by the kernel as it steps each env, so
+#: that the caller copies nothing and each thread writes the rows of the envs it stepped (still
+#: in its core's cache): ``obs`` (N, d) float32 (after any reset), ``rewards`` (N,) float64,
+#: ``terminated`` and ``truncated`` (N,) bool (of the ended episode for an env that SAME_STEP
+#: reset), ``outputs`` (N, N_OUTPUTS) and ``state`` (N, len(state_columns)) float64: snapshots
+#: of the outputs and of the state columns ``state_columns`` (int64) for the info dict. Arrays of
+#: length 0 ask for nothing (:func:`no_returns`).
+StepReturns = namedtuple(
+    "StepReturns",
+    ["obs", "rewards", "terminated", "truncated", "outputs", "state", "state_columns"],
+)
+
 #: Autoreset modes of :func:`batch_chunks`; NO_AUTORESET steps every env, ended or not (the
 #: single env, whose caller resets it).
 AUTORESET_NEXT_STEP = 0
@@ -619,27 +631,56 @@ def copy_row(destination, source) -> None:
 
 
 @jit
-def batch_env(i: int, actions, mode: int, a) -> None:
-    """Env i's part of a batch step, with gymnasium's autoreset semantics (see batch_chunks)."""
+def gather_env(i: int, mode: int, a, r) -> None:
+    """Env i's rows of the :data:`StepReturns` ``r`` after its part of a batch step (nothing when
+    ``r`` is empty): the observation and the snapshots from the current rows, the reward and
+    flags from the ended episode's rows for an env that SAME_STEP reset."""
+    if r.rewards.shape[0] == 0:
+        return
+    ended = mode == AUTORESET_SAME_STEP and a.done[i] != 0
+    rows = a.final_outputs if ended else a.outputs
+    r.rewards[i] = rows[i, O.REWARD]
+    r.terminated[i] = rows[i, O.TERMINATED] != 0.0
+    r.truncated[i] = rows[i, O.TRUNCATED] != 0.0
+    copy_row(r.obs[i], a.obs[i])
+    copy_row(r.outputs[i], a.outputs[i])
+    columns = r.state_columns
+    for k in range(columns.shape[0]):
+        r.state[i, k] = a.fstate[i, columns[k]]
+
+
+@jit
+def batch_env(i: int, actions, mode: int, a, r) -> None:
+    """Env i's part of a batch step, with gymnasium's autoreset semantics (see batch_chunks),
+    and its rows of the step's returns ``r``."""
     done = a.done
     status = a.status
     status[i] = STATUS_OK
     if mode == AUTORESET_NEXT_STEP and done[i] != 0:
         status[i] = reset_episode(i, a)
         done[i] = 0
-        return
-    control_period(i, actions[i], a)
-    ended = a.outputs[i, O.TERMINATED] != 0.0 or a.outputs[i, O.TRUNCATED] != 0.0
-    done[i] = 1 if ended else 0
-    if ended and mode == AUTORESET_SAME_STEP:
-        copy_row(a.final_obs[i], a.obs[i])
-        copy_row(a.final_outputs[i], a.outputs[i])
-        copy_row(a.final_fstate[i], a.fstate[i])
-        status[i] = reset_episode(i, a)
+    else:
+        control_period(i, actions[i], a)
+        ended = a.outputs[i, O.TERMINATED] != 0.0 or a.outputs[i, O.TRUNCATED] != 0.0
+        done[i] = 1 if ended else 0
+        if ended and mode == AUTORESET_SAME_STEP:
+            copy_row(a.final_obs[i], a.obs[i])
+            copy_row(a.final_outputs[i], a.outputs[i])
+            copy_row(a.final_fstate[i], a.fstate[i])
+            status[i] = reset_episode(i, a)
+    gather_env(i, mode, a, r)
 
 
 @jit_entry
-def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a) -> None:
+def gather_returns(mode: int, a, r) -> None:
+    """Every env's rows of the step's returns ``r`` (:func:`gather_env`), after a batch step made
+    env by env (a Python filter)."""
+    for i in range(a.done.shape[0]):
+        gather_env(i, mode, a, r)
+
+
+@jit_entry
+def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a, r) -> None:
     """One control period of envs taken ``chunk`` at a time from shared counters, with autoreset.
 
     The N envs are split into R = ``counters.shape[0] - 1`` equal ranges; ``counters[r]`` is how
@@ -663,7 +704,7 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a)
     within this step have their last observation, outputs and state copied to the ``final_*``
     arrays and are reset at once. NO_AUTORESET: every env is stepped (the single env, N = 1).
     On return ``done[i]`` says whether env i ended this step, and ``status[i]`` is the STATUS_*
-    of any reset made.
+    of any reset made. ``r``: the :data:`StepReturns` to fill (empty for none).
 
     This is the one compiled copy of the control period: the single env steps through it too
     (N = 1, NO_AUTORESET), and the whole period is inlined into the loop over envs, so the
@@ -675,16 +716,16 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a)
     n = actions.shape[0]
     ranges = counters.shape[0] - 1
     for k in range(ranges):
-        r = (home + k) % ranges
-        low = r * n // ranges
-        high = (r + 1) * n // ranges
+        part = (home + k) % ranges
+        low = part * n // ranges
+        high = (part + 1) * n // ranges
         while True:
-            start = low + fetch_add(counters, r, chunk)
+            start = low + fetch_add(counters, part, chunk)
             if start >= high:
                 break
             stop = min(high, start + chunk)
             for i in range(start, stop):
-                batch_env(i, actions, mode, a)
+                batch_env(i, actions, mode, a, r)
             fetch_add(counters, ranges, stop - start)
 
 
@@ -733,3 +774,21 @@ def allocate(n_envs: int, n_obstacles: int, history_length: int, k_obs: int) -> 
         final_outputs=np.zeros_like(outputs),
         final_fstate=np.zeros_like(fstate),
     )
+
+
+def new_returns(n_envs: int, obs_size: int, state_columns: np.ndarray) -> StepReturns:
+    """Fresh (uninitialised) :data:`StepReturns` for one step of ``n_envs`` envs."""
+    return StepReturns(
+        obs=np.empty((n_envs, obs_size), dtype=np.float32),
+        rewards=np.empty(n_envs),
+        terminated=np.empty(n_envs, dtype=bool),
+        truncated=np.empty(n_envs, dtype=bool),
+        outputs=np.empty((n_envs, N_OUTPUTS)),
+        state=np.empty((n_envs, state_columns.shape[0])),
+        state_columns=state_columns,
+    )
+
+
+def no_returns(obs_size: int, state_columns: np.ndarray) -> StepReturns:
+    """:data:`StepReturns` of length 0: a batch step that hands nothing back."""
+    return new_returns(0, obs_size, state_columns)

@@ -15,14 +15,17 @@ import time
 
 import numpy as np
 
+from shared_env.sim.kernel import StepReturns
 from shared_env.sim.state import KernelState
 from shared_env.sim.threads import step_threads
 
 #: Batch size from which stepping on several threads can pay.
 PARALLEL_MIN_ENVS = 256
-#: Steps of the other way per trial (after one untimed step: the first step after a switch wakes
-#: the workers and moves the envs' rows between the cores' caches, and cost a parallel trial at
-#: N = 1024 as much as it would gain), and the first and the largest gap between trials (steps).
+#: Timed steps of the other way per trial, and the first and the largest gap between trials
+#: (steps). The first step after any switch of way is not timed: it wakes the workers (or leaves
+#: them idle) and moves the envs' rows between the cores' caches, which cost a parallel trial at
+#: N = 1024 as much as it would gain, and the step back after a trial would look slow enough to
+#: set off the next trial at once.
 TRIAL_STEPS = 2
 FIRST_GAP = 16
 MAX_GAP = 1024
@@ -51,34 +54,36 @@ class ThreadChoice:
         self.parallel = bool(parallel) if parallel is not None else False
         #: Running mean seconds per step of each way (None: not measured yet).
         self.seconds: dict[bool, float | None] = {False: None, True: None}
-        self._warm = {False: False, True: False}
+        self._last_way: bool | None = None
         self._gap = FIRST_GAP
         self._until_trial = FIRST_GAP
         self._trial_left = 0
-        self._trial_warmup = False
         self._trial_total = 0.0
         self._home = self.parallel
         self._reference: float | None = None
 
-    def step(self, state: KernelState, actions: np.ndarray, same_step: bool) -> None:
+    def step(
+        self,
+        state: KernelState,
+        actions: np.ndarray,
+        same_step: bool,
+        returns: StepReturns | None = None,
+    ) -> None:
         """One batch step of ``state`` (see :meth:`KernelState.step_all`)."""
         if not self.adaptive:
-            state.step_all(actions, same_step, self.parallel)
+            state.step_all(actions, same_step, self.parallel, returns)
             return
         way = self.parallel
         start = time.perf_counter()
-        state.step_all(actions, same_step, way)
+        state.step_all(actions, same_step, way, returns)
         self._record(way, time.perf_counter() - start)
 
     def _record(self, way: bool, seconds: float) -> None:
-        if not self._warm[way]:
-            # The first step each way loads (or compiles) its kernel and wakes the threads.
-            self._warm[way] = True
+        if way != self._last_way:
+            # The first step after a switch (and the first of all, which loads the kernel).
+            self._last_way = way
             return
         if self._trial_left:
-            if self._trial_warmup:
-                self._trial_warmup = False
-                return
             self._trial_total += seconds
             self._trial_left -= 1
             if self._trial_left == 0:
@@ -94,7 +99,6 @@ class ThreadChoice:
             self._home = way
             self.parallel = not way
             self._trial_left = TRIAL_STEPS
-            self._trial_warmup = True
             self._trial_total = 0.0
 
     def _end_trial(self, way: bool) -> None:

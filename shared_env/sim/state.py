@@ -91,6 +91,8 @@ class KernelState:
         #: The action and counters of :meth:`step_one`'s batch call over one env.
         self._single_action = np.zeros(1)
         self._single_counters = new_counters()
+        #: The returns of a batch step that hands nothing back (:func:`kernel.no_returns`).
+        self.no_returns = K.no_returns(self.obs.shape[1], _STATE_COLUMN_ARRAY)
         self.scenarios: list[Scenario] = [scenario] * n_envs
         for i in range(n_envs):
             self.write_spec(i, scenario)
@@ -191,15 +193,23 @@ class KernelState:
         if self.compiled:
             if self.n_envs != 1 or i != 0:
                 raise ValueError(
-                    f"step_one(i={i!r}) with a compiled filter steps a state of one env (i = 0); "
-                    f"this state has {self.n_envs}: use step_all"
+                    f"step_one(i={i!r}) is invalid on a state of {self.n_envs} envs: with a "
+                    "compiled filter it steps env 0 of a state of one env; use step_all"
                 )
             single = self._single_action
             single[0] = action
             counters = self._single_counters
             counters.fill(0)
             self.call(
-                K.batch_chunks, NO_SIGNAL, counters, 1, 0, single, K.NO_AUTORESET, self.arrays
+                K.batch_chunks,
+                NO_SIGNAL,
+                counters,
+                1,
+                0,
+                single,
+                K.NO_AUTORESET,
+                self.arrays,
+                self.no_returns,
             )
             return
         u_h = self.config.U_h * min(1.0, max(-1.0, action))
@@ -211,29 +221,50 @@ class KernelState:
         self.write_filter_step(i, step)
         K.advance(i, u_h, omega, self.arrays)
 
-    def step_all(self, actions: np.ndarray, same_step: bool, parallel: bool = False) -> None:
+    def new_returns(self) -> K.StepReturns:
+        """Fresh arrays for the returns of one :meth:`step_all` (:data:`kernel.StepReturns`)."""
+        return K.new_returns(self.n_envs, self.obs.shape[1], _STATE_COLUMN_ARRAY)
+
+    def step_all(
+        self,
+        actions: np.ndarray,
+        same_step: bool,
+        parallel: bool = False,
+        returns: K.StepReturns | None = None,
+    ) -> None:
         """One control period of every env with autoreset (see :func:`kernel.batch_chunks`).
 
         On return ``self.done[i]`` says whether env i ended this step; with ``same_step`` its
         last observation, outputs and state are in ``final_obs``, ``final_outputs`` and
         ``final_fstate`` and it has been reset. ``parallel`` spreads the envs over
         :func:`~shared_env.sim.threads.step_threads` threads (:mod:`shared_env.sim.threads`).
+        ``returns`` (from :meth:`new_returns`) receives the step's observations, rewards, flags
+        and info snapshots, written by the kernel as it steps each env.
         """
         mode = K.AUTORESET_SAME_STEP if same_step else K.AUTORESET_NEXT_STEP
+        wanted = self.no_returns if returns is None else returns
         if self.compiled:
             actions = np.ascontiguousarray(actions, dtype=np.float64)
             arrays = self.arrays
             entry = self.entry(
-                K.batch_chunks, NO_SIGNAL, new_counters(), self.n_envs, 0, actions, mode, arrays
+                K.batch_chunks,
+                NO_SIGNAL,
+                new_counters(),
+                self.n_envs,
+                0,
+                actions,
+                mode,
+                arrays,
+                wanted,
             )
             threads = step_threads() if parallel and self.n_envs > CHUNK else 1
 
             def run_chunks(counters: np.ndarray, signal: np.ndarray, home: int) -> None:
-                entry(signal, counters, CHUNK, home, actions, mode, arrays)
+                entry(signal, counters, CHUNK, home, actions, mode, arrays, wanted)
 
             # A pool busy with another thread's step declines; then this thread steps alone.
             if threads < 2 or not step_pool(threads).run(run_chunks, self.n_envs):
-                entry(NO_SIGNAL, new_counters(), self.n_envs, 0, actions, mode, arrays)
+                entry(NO_SIGNAL, new_counters(), self.n_envs, 0, actions, mode, arrays, wanted)
             if np.count_nonzero(self.status):
                 for i in np.flatnonzero(self.status):
                     raise_for_status(int(self.status[i]), self.scenarios[i], self.spec[i])
@@ -251,6 +282,8 @@ class KernelState:
                 self.final_outputs[i] = self.outputs[i]
                 self.final_fstate[i] = self.fstate[i]
                 self.reset(i)
+        if returns is not None:
+            self.call(K.gather_returns, mode, self.arrays, returns)
 
     def write_filter_step(self, i: int, step: FilterStep) -> None:
         """Copy a Python filter's diagnostics into the kernel's output row i.
@@ -338,9 +371,16 @@ class KernelState:
         source = _InfoSource(outputs.copy(), fstate[:, _STATE_COLUMNS], mask)
         return BatchInfo(_INFO_RECIPES, source.make)
 
+    def step_infos(self, returns: K.StepReturns) -> BatchInfo:
+        """:meth:`infos` of a step from the snapshots the kernel wrote into ``returns`` (which
+        the info then owns: nothing is copied)."""
+        mask = np.ones(self.n_envs, dtype=bool)
+        return BatchInfo(_INFO_RECIPES, _InfoSource(returns.outputs, returns.state, mask).make)
+
 
 #: The state columns the info reads (pose, goal point), in one snapshot per step.
 _STATE_COLUMNS = [col for cols in STATE_INFO.values() for col in cols]
+_STATE_COLUMN_ARRAY = np.array(_STATE_COLUMNS, dtype=np.int64)
 
 
 def _info_recipes() -> tuple[dict[str, tuple[str, Any]], dict[str, tuple[str, Any]]]:
