@@ -91,6 +91,7 @@ class KernelState:
         #: The action and counters of :meth:`step_one`'s batch call over one env.
         self._single_action = np.zeros(1)
         self._single_counters = new_counters()
+        self._single_step: Any = None
         #: The returns of a batch step that hands nothing back (:func:`kernel.no_returns`).
         self.no_returns = K.no_returns(self.obs.shape[1], _STATE_COLUMN_ARRAY)
         self.scenarios: list[Scenario] = [scenario] * n_envs
@@ -200,17 +201,11 @@ class KernelState:
             single[0] = action
             counters = self._single_counters
             counters.fill(0)
-            self.call(
-                K.batch_chunks,
-                NO_SIGNAL,
-                counters,
-                1,
-                0,
-                single,
-                K.NO_AUTORESET,
-                self.arrays,
-                self.no_returns,
-            )
+            args = (NO_SIGNAL, counters, 1, 0, single, K.NO_AUTORESET, self.arrays, self.no_returns)
+            step = self._single_step
+            if step is None:
+                step = self._single_step = self.entry(K.batch_chunks, *args)
+            step(*args)
             return
         u_h = self.config.U_h * min(1.0, max(-1.0, action))
         K.measure(i, self.arrays)
