@@ -615,15 +615,6 @@ def advance(i: int, u_h: float, omega_command: float, a) -> None:
 
 
 @jit
-def control_period(i: int, action: float, a) -> None:
-    """One full control period of env i with a compiled filter; action in [-1, 1] (clipped)."""
-    u_h = a.params[P.U_H] * min(1.0, max(-1.0, action))
-    measure(i, a)
-    omega = filter_step(i, u_h, a)
-    advance(i, u_h, omega, a)
-
-
-@jit
 def copy_row(destination, source) -> None:
     """destination[:] = source for 1-d rows, without a temporary."""
     for k in range(source.shape[0]):
@@ -647,28 +638,6 @@ def gather_env(i: int, mode: int, a, r) -> None:
     columns = r.state_columns
     for k in range(columns.shape[0]):
         r.state[i, k] = a.fstate[i, columns[k]]
-
-
-@jit
-def batch_env(i: int, actions, mode: int, a, r) -> None:
-    """Env i's part of a batch step, with gymnasium's autoreset semantics (see batch_chunks),
-    and its rows of the step's returns ``r``."""
-    done = a.done
-    status = a.status
-    status[i] = STATUS_OK
-    if mode == AUTORESET_NEXT_STEP and done[i] != 0:
-        status[i] = reset_episode(i, a)
-        done[i] = 0
-    else:
-        control_period(i, actions[i], a)
-        ended = a.outputs[i, O.TERMINATED] != 0.0 or a.outputs[i, O.TRUNCATED] != 0.0
-        done[i] = 1 if ended else 0
-        if ended and mode == AUTORESET_SAME_STEP:
-            copy_row(a.final_obs[i], a.obs[i])
-            copy_row(a.final_outputs[i], a.outputs[i])
-            copy_row(a.final_fstate[i], a.fstate[i])
-            status[i] = reset_episode(i, a)
-    gather_env(i, mode, a, r)
 
 
 @jit_entry
@@ -706,10 +675,12 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
     On return ``done[i]`` says whether env i ended this step, and ``status[i]`` is the STATUS_*
     of any reset made. ``r``: the :data:`StepReturns` to fill (empty for none).
 
-    This is the one compiled copy of the control period: the single env steps through it too
-    (N = 1, NO_AUTORESET), and the whole period is inlined into the loop over envs, so the
-    :data:`KernelArrays` tuple (about 160 machine words, passed by value) is not pushed once per
-    env-step to a call, which cost 16% of the step.
+    This is the one compiled copy of a control period (measure, filter, advance): the single env
+    steps through it too (N = 1, NO_AUTORESET). The period is inlined into the loop over envs,
+    so the :data:`KernelArrays` tuple (about 160 machine words, passed by value) is not pushed
+    once per env-step to a call, which cost 16% of the step; and it is written out in the loop
+    rather than in helper functions, because numba inlines a helper's whole call tree again at
+    each level, and two more levels doubled the first compile (135 s of CPU against 74 s).
     """
     if signal.shape[0] > 0:
         fetch_add(signal, 0, 1)
@@ -725,7 +696,24 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
                 break
             stop = min(high, start + chunk)
             for i in range(start, stop):
-                batch_env(i, actions, mode, a, r)
+                # Env i's control period with gymnasium's autoreset, then its returns.
+                a.status[i] = STATUS_OK
+                if mode == AUTORESET_NEXT_STEP and a.done[i] != 0:
+                    a.status[i] = reset_episode(i, a)
+                    a.done[i] = 0
+                else:
+                    u_h = a.params[P.U_H] * min(1.0, max(-1.0, actions[i]))  # clipped action
+                    measure(i, a)
+                    omega = filter_step(i, u_h, a)
+                    advance(i, u_h, omega, a)
+                    ended = a.outputs[i, O.TERMINATED] != 0.0 or a.outputs[i, O.TRUNCATED] != 0.0
+                    a.done[i] = 1 if ended else 0
+                    if ended and mode == AUTORESET_SAME_STEP:
+                        copy_row(a.final_obs[i], a.obs[i])
+                        copy_row(a.final_outputs[i], a.outputs[i])
+                        copy_row(a.final_fstate[i], a.fstate[i])
+                        a.status[i] = reset_episode(i, a)
+                gather_env(i, mode, a, r)
             fetch_add(counters, ranges, stop - start)
 
 
