@@ -49,24 +49,33 @@ def test_threads_and_one_thread_give_identical_steps(mode):
         assert np.array_equal(a, b)
 
 
-def test_every_env_is_stepped_once_when_threads_share_the_counters():
+def twin_batches(num_envs: int, seed: int):
+    """Two identical random-scenario vector envs, actions for them, and the first one's compiled
+    batch entry (to be called by hand); the second is stepped by ``step_all`` for comparison."""
     config = {"guarantees": "ignore", "max_steps": 30}
-    shared, alone = (SharedControlVectorEnv(400, scenario="random", config=config) for _ in "ab")
-    shared.reset(seed=0)
-    alone.reset(seed=0)
+    shared, alone = (
+        SharedControlVectorEnv(num_envs, scenario="random", config=config) for _ in "ab"
+    )
+    shared.reset(seed=seed)
+    alone.reset(seed=seed)
     state = shared.state
-    actions = np.random.default_rng(2).uniform(-1, 1, 400)
+    actions = np.random.default_rng(seed + 1).uniform(-1, 1, num_envs)
     entry = state.entry(
         K.batch_chunks,
         T.NO_SIGNAL,
         T.new_counters(),
-        400,
+        num_envs,
         0,
         actions,
         0,
         state.arrays,
         state.no_returns,
     )
+    return state, alone.state, actions, entry
+
+
+def test_every_env_is_stepped_once_when_threads_share_the_counters():
+    state, alone, actions, entry = twin_batches(400, 1)
     for _ in range(60):
         counters = T.new_counters(4)  # four ranges of 100 envs, one per thread's home
         workers = [
@@ -82,39 +91,23 @@ def test_every_env_is_stepped_once_when_threads_share_the_counters():
         for worker in workers:
             worker.join()
         assert np.all(counters[:4] >= 100) and counters[4] == 400
-        alone.state.step_all(actions, False, parallel=False)
-        assert np.array_equal(state.fstate, alone.state.fstate, equal_nan=True)
-        assert np.array_equal(state.obs, alone.state.obs)
-        assert np.array_equal(state.done, alone.state.done)
+        alone.step_all(actions, False, parallel=False)
+        assert np.array_equal(state.fstate, alone.fstate, equal_nan=True)
+        assert np.array_equal(state.obs, alone.obs)
+        assert np.array_equal(state.done, alone.done)
 
 
 @pytest.mark.parametrize("home", [0, 1, 2])
 def test_a_call_from_any_home_steps_every_range_once(home):
-    config = {"guarantees": "ignore", "max_steps": 30}
-    shared, alone = (SharedControlVectorEnv(101, scenario="random", config=config) for _ in "ab")
-    shared.reset(seed=3)
-    alone.reset(seed=3)
-    state = shared.state
-    actions = np.random.default_rng(4).uniform(-1, 1, 101)
-    entry = state.entry(
-        K.batch_chunks,
-        T.NO_SIGNAL,
-        T.new_counters(),
-        101,
-        0,
-        actions,
-        0,
-        state.arrays,
-        state.no_returns,
-    )
+    state, alone, actions, entry = twin_batches(101, 3)
     for _ in range(40):
         counters = T.new_counters(3)  # ranges of 33, 34 and 34 envs
         entry(T.NO_SIGNAL, counters, 5, home, actions, 0, state.arrays, state.no_returns)
         assert counters[0] >= 33 and counters[1] >= 34 and counters[2] >= 34
         assert counters[3] == 101
-        alone.state.step_all(actions, False, parallel=False)
-        assert np.array_equal(state.obs, alone.state.obs)
-        assert np.array_equal(state.fstate, alone.state.fstate, equal_nan=True)
+        alone.step_all(actions, False, parallel=False)
+        assert np.array_equal(state.obs, alone.obs)
+        assert np.array_equal(state.fstate, alone.fstate, equal_nan=True)
 
 
 def test_the_kernel_bumps_the_signal_once_per_call_and_an_empty_one_not_at_all():
