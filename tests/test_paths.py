@@ -9,8 +9,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-from shared_env import EnvConfig, SharedControlEnv
+from shared_env import EnvConfig, SharedControlEnv, SharedControlVectorEnv
 from shared_env.filters import HarmonicFilter
 
 
@@ -82,3 +83,25 @@ def test_python_filter_path_equals_compiled_path():
             assert ra[4][key] == rb[4][key], key
         if ra[2] or ra[3]:
             break
+
+
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
+def test_python_filter_vector_env_equals_compiled_vector_env(mode):
+    """A vector env of Python filters steps env by env and then gathers its returns the way the
+    compiled batch kernel writes them: the same observations, rewards, flags and info."""
+    config = {"guarantees": "ignore", "max_steps": 40}
+    compiled, proxied = (
+        SharedControlVectorEnv(5, scenario="random", filter=f, config=config, autoreset_mode=mode)
+        for f in ("harmonic", HarmonicFilterProxy())
+    )
+    a, _ = compiled.reset(seed=7)
+    b, _ = proxied.reset(seed=7)
+    assert np.array_equal(a, b)
+    actions = np.random.default_rng(1).uniform(-1, 1, (120, 5, 1))
+    for action in actions:
+        ra, rb = compiled.step(action), proxied.step(action)
+        for x, y in zip(ra[:4], rb[:4], strict=True):
+            assert np.array_equal(x, y)
+        for key in ("k_s", "zone", "omega", "pose", "_omega"):
+            assert np.array_equal(ra[4][key], rb[4][key]), key
+        assert ("final_obs" in ra[4]) == ("final_obs" in rb[4])
