@@ -268,3 +268,13 @@ def test_a_command_says_once_per_machine_that_the_first_run_compiles(tmp_path, m
     with pytest.raises(SystemExit):
         cli.main(["rollout", "--help"])
     assert note not in capsys.readouterr().out + capsys.readouterr().err
+
+
+def test_the_cache_and_the_marker_go_to_a_folder_that_takes_a_file(tmp_path):
+    from shared_env.sim import jit
+
+    assert jit._writable(tmp_path / "new" / "cache") and (tmp_path / "new" / "cache").is_dir()
+    assert not list((tmp_path / "new" / "cache").iterdir())  # the probe is removed
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert not jit._writable(blocker / "cache")  # under a file: no folder can be made

@@ -109,3 +109,18 @@ def test_a_filter_object_passed_in_is_copied_not_changed():
     assert env.safety_filter is not own and env.safety_filter.config.dt == 0.1
     assert vec.safety_filter is not own and vec.safety_filter.config.dt == 0.02
     assert not env.safety_filter.hysteresis
+
+
+def test_a_row_read_as_scalars_equals_the_columns_read_as_arrays():
+    rng = np.random.default_rng(0)
+    rows = rng.uniform(-3.0, 3.0, (20, len(O)))
+    rows[:, [col for col, kind in L.INFO_OUTPUTS.values() if kind in ("zone", "index")]] = (
+        rng.integers(0, 3, (20, 1))
+    )
+    by_kind = L.outputs_by_kind((key, col, kind) for key, (col, kind) in L.INFO_OUTPUTS.items())
+    assert sum(len(v) for v in by_kind.values()) == len(L.INFO_OUTPUTS)
+    for k, row in enumerate(rows):
+        values = L.read_outputs(row.tolist(), by_kind)
+        for key, (col, kind) in L.INFO_OUTPUTS.items():
+            expected = L.output_column(kind, rows[:, col])[k]
+            assert values[key] == expected and type(values[key]) is type(expected.item()), key

@@ -17,7 +17,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 
 from shared_env.env import SharedControlEnv
-from shared_env.sim.layout import INFO_OUTPUTS, RECORDED_KEYS, STATE_INFO, output_column
+from shared_env.sim.layout import INFO_OUTPUTS, RECORDED_KEYS, STATE_INFO_COLUMNS, output_column
 from shared_env.vector import SharedControlVectorEnv
 
 __all__ = [
@@ -146,8 +146,6 @@ class EpisodeColumns(EpisodeStart):
 #: How the recorded info keys are read from the kernel's output rows: (key, column, kind).
 _RECORDED = tuple((key, *INFO_OUTPUTS[key]) for key in RECORDED_KEYS)
 _RECORDED_COLUMNS = np.array([col for _, col, _ in _RECORDED], dtype=np.int64)
-#: The state columns recorded beside them: the pose after the step, then the goal point.
-_STATE_COLUMNS = np.array([*STATE_INFO["pose"], *STATE_INFO["goal_point"]], dtype=np.int64)
 
 
 def run_batch_episodes(
@@ -193,7 +191,7 @@ def run_batch_episodes(
         action = operator.act(obs, infos)
         obs, reward, terminated, truncated_now, infos = env.step(action)
         outputs.append(state.outputs[:, _RECORDED_COLUMNS])
-        poses.append(state.fstate[:, _STATE_COLUMNS])
+        poses.append(state.fstate[:, STATE_INFO_COLUMNS])  # pose, then goal point
         actions.append(np.asarray(action, dtype=np.float64).reshape(n))
         rewards.append(np.asarray(reward, dtype=np.float64))
         ended = running & (terminated | truncated_now)

@@ -17,10 +17,18 @@ import numpy as np
 
 from shared_env.config import EnvConfig
 from shared_env.filters.base import FilterStep, RobotState
-from shared_env.model.allocation import ZONE_NAMES
 from shared_env.scenarios import Episode
 from shared_env.sim.jit import direct
-from shared_env.sim.layout import FILTER_OUTPUTS, I, O, P, S, make_params
+from shared_env.sim.layout import (
+    FILTER_OUTPUTS,
+    I,
+    O,
+    P,
+    S,
+    make_params,
+    outputs_by_kind,
+    read_outputs,
+)
 
 
 class CompiledFilter:
@@ -105,11 +113,8 @@ def _filter_call(a: Any) -> Any:
     return _FILTER_CALL[0]
 
 
-#: The FilterStep fields read from the output row, by kind: (field, output column).
-_STEP_FIELDS: dict[str, tuple[tuple[str, int], ...]] = {
-    kind: tuple((o.info, int(O[o.slot])) for o in FILTER_OUTPUTS if o.step_field and o.kind == kind)
-    for kind in ("float", "flag", "zone", "index")
-}
+#: The FilterStep fields read from the output row, by kind (:func:`layout.read_outputs`).
+_STEP_FIELDS = outputs_by_kind((o.info, O[o.slot], o.kind) for o in FILTER_OUTPUTS if o.step_field)
 _GOAL_X, _GOAL_Y = int(S.GOAL_X), int(S.GOAL_Y)
 
 
@@ -117,15 +122,8 @@ def filter_step_from_outputs(
     out: np.ndarray, fstate: np.ndarray, omega: float, u_h: float
 ) -> FilterStep:
     """Build a FilterStep from a kernel output row (its fields are the table's filter outputs,
-    each as ``layout.output_value`` reads its kind)."""
-    row = out.tolist()
-    values: dict[str, Any] = {name: row[col] for name, col in _STEP_FIELDS["float"]}
-    for name, col in _STEP_FIELDS["flag"]:
-        values[name] = row[col] != 0.0
-    for name, col in _STEP_FIELDS["zone"]:
-        values[name] = ZONE_NAMES[int(row[col])]
-    for name, col in _STEP_FIELDS["index"]:
-        values[name] = int(row[col])
+    each read as the info reads its kind)."""
+    values = read_outputs(out.tolist(), _STEP_FIELDS)
     return FilterStep(
         omega=float(omega),
         u_h=u_h,

@@ -55,6 +55,20 @@ def _user_cache_dir() -> str:
     )
 
 
+def _writable(folder: str | Path) -> bool:
+    """Whether files can be written in ``folder`` (made if missing): a probe file is written and
+    removed, since permission bits do not tell (read-only mounts, other owners)."""
+    try:
+        os.makedirs(folder, exist_ok=True)
+        probe = os.path.join(folder, ".shared_env_write_probe")
+        with open(probe, "w"):
+            pass
+        os.unlink(probe)
+    except OSError:
+        return False
+    return True
+
+
 def _install_cache_locator() -> None:
     try:
         from numba.core import caching
@@ -81,16 +95,8 @@ def _install_cache_locator() -> None:
             self._cache_path = in_tree
 
         def ensure_cache_path(self):
-            try:
-                os.makedirs(self._in_tree, exist_ok=True)
-                probe = os.path.join(self._in_tree, ".shared_env_write_probe")
-                with open(probe, "w"):
-                    pass
-                os.unlink(probe)
-                self._cache_path = self._in_tree
-            except OSError:
-                self._cache_path = self._user
-                os.makedirs(self._cache_path, exist_ok=True)
+            self._cache_path = self._in_tree if _writable(self._in_tree) else self._user
+            os.makedirs(self._cache_path, exist_ok=True)
 
         def get_cache_path(self):
             return self._cache_path
@@ -121,9 +127,7 @@ def _marker_folder() -> Path:
     """Where the compiled-kernel marker lives: beside the kernel's cache in the tree when that
     folder is writable, else ``$SHARED_ENV_CACHE_DIR`` or ``~/.cache/shared_env``."""
     in_tree = _PACKAGE / "sim" / "__pycache__"
-    if os.access(in_tree if in_tree.exists() else in_tree.parent, os.W_OK):
-        return in_tree
-    return Path(_user_cache_dir())
+    return in_tree if _writable(in_tree) else Path(_user_cache_dir())
 
 
 def kernel_compiled() -> bool:

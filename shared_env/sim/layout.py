@@ -410,6 +410,8 @@ STATE_INFO: dict[str, tuple[int, ...]] = {
     "pose": (int(S.X), int(S.Y), int(S.THETA)),
     "goal_point": (int(S.GOAL_X), int(S.GOAL_Y)),
 }
+#: Every state column of STATE_INFO in order (pose, then goal point): the info's snapshot.
+STATE_INFO_COLUMNS = np.array([col for cols in STATE_INFO.values() for col in cols], dtype=np.int64)
 
 
 def filter_param(k: int) -> int:
@@ -446,6 +448,33 @@ def make_params(config: Any, compiled_filter: Any = None) -> np.ndarray:
 
 
 _ZONE_ARRAY = np.array(ZONE_NAMES)
+
+
+#: Output kinds read as scalars by :func:`read_outputs`, in the order it reads them.
+SCALAR_KINDS = ("float", "flag", "zone", "index")
+
+
+def outputs_by_kind(entries: Any) -> dict[str, tuple[tuple[str, int], ...]]:
+    """``(name, column, kind)`` entries grouped for :func:`read_outputs`: kind -> (name, column)."""
+    entries = tuple(entries)
+    return {
+        kind: tuple((name, int(col)) for name, col, entry_kind in entries if entry_kind == kind)
+        for kind in SCALAR_KINDS
+    }
+
+
+def read_outputs(row: list[float], by_kind: dict[str, tuple[tuple[str, int], ...]]) -> dict:
+    """One output row (as a list) read into a dict of Python scalars, each entry as the info
+    reports its kind (a float, a flag as bool, a zone code as its name, an index as int): the
+    scalar counterpart of :func:`output_column`, for the per-step paths."""
+    values: dict[str, Any] = {name: row[col] for name, col in by_kind["float"]}
+    for name, col in by_kind["flag"]:
+        values[name] = row[col] != 0.0
+    for name, col in by_kind["zone"]:
+        values[name] = ZONE_NAMES[int(row[col])]
+    for name, col in by_kind["index"]:
+        values[name] = int(row[col])
+    return values
 
 
 def output_column(kind: str, values: np.ndarray) -> np.ndarray:

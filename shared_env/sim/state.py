@@ -28,25 +28,21 @@ from shared_env.sim.layout import (
     INFO_OUTPUTS,
     REWARD_OUTPUTS,
     STATE_INFO,
+    STATE_INFO_COLUMNS,
     I,
     O,
     S,
     make_params,
     output_column,
+    outputs_by_kind,
+    read_outputs,
 )
 from shared_env.sim.threads import CHUNK, NO_SIGNAL, new_counters, step_pool, step_threads
 
 _ZONE_CODES = {name: code for code, name in enumerate(ZONE_NAMES)}
-#: Info keys by how they are read from their output column.
-_FLOAT_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "float"}
-_FLAG_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "flag"}
-_ZONE_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "zone"}
-_INDEX_INFO = {key: col for key, (col, kind) in INFO_OUTPUTS.items() if kind == "index"}
-#: The same as item tuples, and the state columns of the info, for :meth:`KernelState.info`.
-_FLOAT_ITEMS = tuple(_FLOAT_INFO.items())
-_FLAG_ITEMS = tuple(_FLAG_INFO.items())
-_ZONE_ITEMS = tuple(_ZONE_INFO.items())
-_INDEX_ITEMS = tuple(_INDEX_INFO.items())
+#: Info keys by how they are read from their output column, and the state columns of the info,
+#: for :meth:`KernelState.info`.
+_INFO_BY_KIND = outputs_by_kind((key, col, kind) for key, (col, kind) in INFO_OUTPUTS.items())
 _REWARD_ITEMS = tuple(REWARD_OUTPUTS.items())
 _GOAL_X, _GOAL_Y = STATE_INFO["goal_point"]
 _POSE_COLUMNS = tuple(STATE_INFO["pose"])
@@ -93,7 +89,7 @@ class KernelState:
         self._single_counters = new_counters()
         self._single_step: Any = None
         #: The returns of a batch step that hands nothing back (:func:`kernel.no_returns`).
-        self.no_returns = K.no_returns(self.obs.shape[1], _STATE_COLUMN_ARRAY)
+        self.no_returns = K.no_returns(self.obs.shape[1], STATE_INFO_COLUMNS)
         self.scenarios: list[Scenario] = [scenario] * n_envs
         for i in range(n_envs):
             self.write_spec(i, scenario)
@@ -218,7 +214,7 @@ class KernelState:
 
     def new_returns(self) -> K.StepReturns:
         """Fresh arrays for the returns of one :meth:`step_all` (:data:`kernel.StepReturns`)."""
-        return K.new_returns(self.n_envs, self.obs.shape[1], _STATE_COLUMN_ARRAY)
+        return K.new_returns(self.n_envs, self.obs.shape[1], STATE_INFO_COLUMNS)
 
     def step_all(
         self,
@@ -333,13 +329,7 @@ class KernelState:
         """The info dict of env i (fresh objects on every call); ``final``: of its ended episode."""
         out = (self.final_outputs if final else self.outputs)[i].tolist()
         f = (self.final_fstate if final else self.fstate)[i].tolist()
-        info: dict[str, Any] = {key: out[col] for key, col in _FLOAT_ITEMS}
-        for key, col in _FLAG_ITEMS:
-            info[key] = out[col] != 0.0
-        for key, col in _ZONE_ITEMS:
-            info[key] = ZONE_NAMES[int(out[col])]
-        for key, col in _INDEX_ITEMS:
-            info[key] = int(out[col])
+        info = read_outputs(out, _INFO_BY_KIND)
         goal_x = f[_GOAL_X]
         info["goal_point"] = None if math.isnan(goal_x) else (goal_x, f[_GOAL_Y])
         info["pose"] = tuple([f[col] for col in _POSE_COLUMNS])
@@ -363,7 +353,7 @@ class KernelState:
         fstate = self.fstate if fstate is None else fstate
         if mask is None:
             mask = np.ones(self.n_envs, dtype=bool)
-        source = _InfoSource(outputs.copy(), fstate[:, _STATE_COLUMNS], mask)
+        source = _InfoSource(outputs.copy(), fstate[:, STATE_INFO_COLUMNS], mask)
         return BatchInfo(_INFO_RECIPES, source.make)
 
     def step_infos(self, returns: K.StepReturns) -> BatchInfo:
@@ -371,11 +361,6 @@ class KernelState:
         the info then owns: nothing is copied)."""
         mask = np.ones(self.n_envs, dtype=bool)
         return BatchInfo(_INFO_RECIPES, _InfoSource(returns.outputs, returns.state, mask).make)
-
-
-#: The state columns the info reads (pose, goal point), in one snapshot per step.
-_STATE_COLUMNS = [col for cols in STATE_INFO.values() for col in cols]
-_STATE_COLUMN_ARRAY = np.array(_STATE_COLUMNS, dtype=np.int64)
 
 
 def _info_recipes() -> tuple[dict[str, tuple[str, Any]], dict[str, tuple[str, Any]]]:
