@@ -49,6 +49,7 @@ from shared_env.model.dynamics import (
 )
 from shared_env.model.field import wrap_angle
 from shared_env.model.goal import MAX_DEGREE
+from shared_env.sim.bearing import atan2_float32
 from shared_env.sim.jit import fetch_add, jit, jit_entry
 from shared_env.sim.layout import (
     ABSENT_CLEARANCE,
@@ -150,7 +151,10 @@ def nearest_clearances(i: int, obstacles, n_obstacles: int, scratch):
 
 @jit
 def write_observation(i: int, a) -> None:
-    """Observation row i from the true pose (see the index table of SharedControlEnv)."""
+    """Observation row i from the true pose (see the index table of SharedControlEnv).
+
+    The bearings are float32 values, so they come from :func:`atan2_float32`, which gives the
+    same float32 as ``math.atan2`` in half its time."""
     fstate = a.fstate
     obstacles = a.obstacles
     scratch = a.scratch
@@ -167,7 +171,7 @@ def write_observation(i: int, a) -> None:
     dx = fstate[i, S.TARGET_X] - x
     dy = fstate[i, S.TARGET_Y] - y
     row[5] = min(OBS_LIMIT, math.sqrt(dx * dx + dy * dy))
-    row[6] = math.atan2(cos_t * dy - sin_t * dx, cos_t * dx + sin_t * dy)
+    row[6] = atan2_float32(cos_t * dy - sin_t * dx, cos_t * dx + sin_t * dy)
     n = a.istate[i, I.N_OBSTACLES]
     k_obs = int(a.params[P.K_OBS])
     previous = -math.inf
@@ -190,7 +194,7 @@ def write_observation(i: int, a) -> None:
             ox = obstacles[i, chosen, OB_X] - x
             oy = obstacles[i, chosen, OB_Y] - y
             row[base] = min(OBS_LIMIT, chosen_c)
-            row[base + 1] = math.atan2(cos_t * oy - sin_t * ox, cos_t * ox + sin_t * oy)
+            row[base + 1] = atan2_float32(cos_t * oy - sin_t * ox, cos_t * ox + sin_t * oy)
             row[base + 2] = obstacles[i, chosen, OB_RO]
             previous = chosen_c
             previous_j = chosen

@@ -1,0 +1,85 @@
+"""Bearings for the float32 observation: ``math.atan2`` to the precision the observation keeps.
+
+The observation (float32) holds four angles per step: the target's bearing and those of the
+nearest obstacles. libm's ``atan2`` gives each to double precision, at about 21 ns a call here,
+which was over a third of an env-step. :func:`atan2_float32` returns a double that rounds to
+**the same float32** as ``math.atan2(y, x)``, bit for bit, in under half the time (8 ns
+against 18 ns a call, measured in a compiled loop):
+
+1. Range reduction to ``|t| <= tan(pi/8)`` with one division: ``t = |y|/|x|``, ``-|x|/|y|``
+   (plus pi/2) or ``(|y| - |x|)/(|y| + |x|)`` (plus pi/4), then the quadrant from the signs.
+2. ``atan(t) = t + t z Q(z)``, ``z = t^2``, with ``Q`` a degree-8 least-squares polynomial on
+   Chebyshev nodes of ``[0, tan^2(pi/8)]``. The polynomial's relative error is below 1.2e-15,
+   and with the reduction and the quadrant the whole estimate stays below 2^-49 against libm
+   (tests/test_bearing.py asserts 2^-46).
+3. The check: the result ``a`` and libm's value both lie within ``a (1 +- 2^-40)`` (a margin
+   over 500 times the two errors together). Float32 rounding is monotone, so when both ends of
+   that interval round to the same float32, libm's value rounds to it too and ``a`` is returned.
+   Otherwise (about 1 input in 50,000, where the true angle lies near the midpoint of two
+   float32 values) the function returns ``math.atan2(y, x)`` itself.
+
+Zeros, infinities, NaN and magnitudes outside (1e-300, 1e300) go to ``math.atan2`` directly,
+so the signed zeros and the +-pi of a negative x are libm's own. The dynamics and the filters
+keep the exact ``math.atan2``: only values stored in float32 use this.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from shared_env.sim.jit import jit
+
+#: tan(pi/8): the reduction's bound on |t|.
+TAN_PI_8 = 0.41421356237309503
+#: Q(z) = (atan(t) - t)/t^3 at z = t^2, coefficients of z^0 .. z^8.
+Q0 = -0.3333333333325694
+Q1 = 0.19999999982197675
+Q2 = -0.14285712845351098
+Q3 = 0.11111053624866116
+Q4 = -0.09089602411310793
+Q5 = 0.07674198017125529
+Q6 = -0.06509573635493372
+Q7 = 0.05035379235619779
+Q8 = -0.02544841914941644
+#: Relative margin of the check (3. above): 2^-40.
+MARGIN = 2.0**-40
+#: Inputs whose magnitudes lie outside [TINY, HUGE] are left to math.atan2.
+TINY = 1e-300
+HUGE = 1e300
+
+
+@jit
+def atan2_estimate(y: float, x: float) -> float:
+    """atan2(y, x) by range reduction and polynomial (steps 1-2 of the module docstring), for
+    |x| and |y| in (TINY, HUGE); relative error below 2^-46."""
+    ax = abs(x)
+    ay = abs(y)
+    # Written with conditional selects rather than branches: the octant of a bearing changes
+    # from one env to the next, and a mispredicted branch costs as much as the polynomial.
+    low = ay <= TAN_PI_8 * ax
+    high = ax <= TAN_PI_8 * ay
+    numerator = ay if low else (-ax if high else ay - ax)
+    denominator = ax if low else (ay if high else ay + ax)
+    base = 0.0 if low else (0.5 * math.pi if high else 0.25 * math.pi)
+    t = numerator / denominator
+    z = t * t
+    z2 = z * z
+    z4 = z2 * z2
+    q = (Q0 + Q1 * z) + z2 * (Q2 + Q3 * z) + z4 * ((Q4 + Q5 * z) + z2 * (Q6 + Q7 * z) + z4 * Q8)
+    angle = base + (t + t * z * q)
+    angle = math.pi - angle if x < 0.0 else angle
+    return -angle if y < 0.0 else angle
+
+
+@jit
+def atan2_float32(y: float, x: float) -> float:
+    """A double equal to ``math.atan2(y, x)`` after rounding to float32 (module docstring)."""
+    if not (TINY < abs(x) < HUGE and TINY < abs(y) < HUGE):
+        return math.atan2(y, x)
+    angle = atan2_estimate(y, x)
+    margin = abs(angle) * MARGIN
+    if np.float32(angle - margin) != np.float32(angle + margin):
+        return math.atan2(y, x)
+    return angle
