@@ -105,3 +105,54 @@ def test_python_filter_vector_env_equals_compiled_vector_env(mode):
         for key in ("k_s", "zone", "omega", "pose", "_omega"):
             assert np.array_equal(ra[4][key], rb[4][key]), key
         assert ("final_obs" in ra[4]) == ("final_obs" in rb[4])
+
+
+#: Written into the step's arrays before each step; a float32 value, so it survives the cast.
+SENTINEL = 7.5e30
+
+
+@pytest.mark.parametrize("filter_name", ["harmonic", "cbf", "none", "python"])
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
+def test_every_step_writes_whole_rows_of_obs_and_outputs(filter_name, mode, monkeypatch):
+    """A vector step's observation and output arrays are fresh and written in place
+    (kernel.StepReturns), which is sound only if each env's step or reset writes its whole row
+    of both: with the arrays filled with a sentinel before each step, none of it survives."""
+    safety_filter = HarmonicFilterProxy() if filter_name == "python" else filter_name
+    config = {"guarantees": "ignore", "max_steps": 30}
+    vec = SharedControlVectorEnv(
+        12, scenario="random", filter=safety_filter, config=config, autoreset_mode=mode
+    )
+    state = vec.state
+    fresh = state.new_returns
+
+    def filled_returns():
+        returns = fresh()
+        returns.obs.fill(SENTINEL)
+        returns.outputs.fill(SENTINEL)
+        return returns
+
+    monkeypatch.setattr(state, "new_returns", filled_returns)
+    vec.reset(seed=2)
+    ended = 0
+    for action in np.random.default_rng(4).uniform(-1, 1, (100, 12, 1)):
+        obs, _, terminated, truncated, info = vec.step(action)
+        assert not (obs == np.float32(SENTINEL)).any()
+        assert not (state.outputs == SENTINEL).any()
+        assert not (np.asarray(info["omega"]) == SENTINEL).any()
+        ended += int(terminated.sum() + truncated.sum())
+    assert ended >= 24  # every env ended and was reset at least twice
+
+
+def test_a_later_step_leaves_earlier_returns_alone():
+    """The arrays a step returns belong to the caller: later steps write into new ones."""
+    vec = SharedControlVectorEnv(6, scenario="random", config={"guarantees": "ignore"})
+    vec.reset(seed=1)
+    actions = np.random.default_rng(5).uniform(-1, 1, (40, 6, 1))
+    first = vec.step(actions[0])
+    kept = [np.array(first[k], copy=True) for k in range(4)]
+    omega = np.array(first[4]["omega"], copy=True)
+    for action in actions[1:]:
+        vec.step(action)
+    for value, copy in zip(first[:4], kept, strict=True):
+        assert np.array_equal(value, copy)
+    assert np.array_equal(first[4]["omega"], omega)

@@ -114,13 +114,16 @@ KernelArrays = namedtuple(
     ],
 )
 
-#: The arrays a vector step hands to its caller, written by the kernel as it steps each env, so
-#: that the caller copies nothing and each thread writes the rows of the envs it stepped (still
-#: in its core's cache): ``obs`` (N, d) float32 (after any reset), ``rewards`` (N,) float64,
-#: ``terminated`` and ``truncated`` (N,) bool (of the ended episode for an env that SAME_STEP
-#: reset), ``outputs`` (N, N_OUTPUTS) and ``state`` (N, len(state_columns)) float64: snapshots
-#: of the outputs and of the state columns ``state_columns`` (int64) for the info dict. Arrays of
-#: length 0 ask for nothing (:func:`no_returns`).
+#: The arrays a vector step hands to its caller, fresh for each step so that the caller copies
+#: nothing: ``obs`` (N, d) float32 (after any reset), ``rewards`` (N,) float64, ``terminated`` and
+#: ``truncated`` (N,) bool (of the ended episode for an env that SAME_STEP reset), ``outputs``
+#: (N, N_OUTPUTS) and ``state`` (N, len(state_columns)) float64: the step's outputs and a snapshot
+#: of the state columns ``state_columns`` (int64) for the info dict. ``obs`` and ``outputs`` are
+#: the batch's own ``a.obs`` and ``a.outputs`` for the step (the caller puts them into the
+#: :data:`KernelArrays`, :meth:`shared_env.sim.state.KernelState.step_all`): every env's step or
+#: reset writes its whole row of both, so the kernel writes them in place, on the thread that
+#: stepped the env, and :func:`gather_env` fills in the rest. Arrays of length 0 ask for nothing
+#: (:func:`no_returns`).
 StepReturns = namedtuple(
     "StepReturns",
     ["obs", "rewards", "terminated", "truncated", "outputs", "state", "state_columns"],
@@ -627,9 +630,10 @@ def copy_row(destination, source) -> None:
 
 @jit
 def gather_env(i: int, mode: int, a, r) -> None:
-    """Env i's rows of the :data:`StepReturns` ``r`` after its part of a batch step (nothing when
-    ``r`` is empty): the observation and the snapshots from the current rows, the reward and
-    flags from the ended episode's rows for an env that SAME_STEP reset."""
+    """Env i's rewards, flags and state snapshot in the :data:`StepReturns` ``r`` after its part
+    of a batch step (nothing when ``r`` is empty): the reward and flags from the ended episode's
+    rows for an env that SAME_STEP reset. Its observation and outputs are already in ``r``,
+    written in place (``r.obs`` is ``a.obs`` and ``r.outputs`` is ``a.outputs``)."""
     if r.rewards.shape[0] == 0:
         return
     ended = mode == AUTORESET_SAME_STEP and a.done[i] != 0
@@ -637,8 +641,6 @@ def gather_env(i: int, mode: int, a, r) -> None:
     r.rewards[i] = rows[i, O.REWARD]
     r.terminated[i] = rows[i, O.TERMINATED] != 0.0
     r.truncated[i] = rows[i, O.TRUNCATED] != 0.0
-    copy_row(r.obs[i], a.obs[i])
-    copy_row(r.outputs[i], a.outputs[i])
     columns = r.state_columns
     for k in range(columns.shape[0]):
         r.state[i, k] = a.fstate[i, columns[k]]

@@ -230,10 +230,13 @@ class KernelState:
         ``final_fstate`` and it has been reset. ``parallel`` spreads the envs over
         :func:`~shared_env.sim.threads.step_threads` threads (:mod:`shared_env.sim.threads`).
         ``returns`` (from :meth:`new_returns`) receives the step's observations, rewards, flags
-        and info snapshots, written by the kernel as it steps each env.
+        and info snapshots, written by the kernel as it steps each env; its ``obs`` and
+        ``outputs`` become the state's own from then on (:meth:`_write_into`).
         """
         mode = K.AUTORESET_SAME_STEP if same_step else K.AUTORESET_NEXT_STEP
         wanted = self.no_returns if returns is None else returns
+        if returns is not None:
+            self._write_into(returns)
         if self.compiled:
             actions = np.ascontiguousarray(actions, dtype=np.float64)
             arrays = self.arrays
@@ -275,6 +278,17 @@ class KernelState:
                 self.reset(i)
         if returns is not None:
             self.call(K.gather_returns, mode, self.arrays, returns)
+
+    def _write_into(self, returns: K.StepReturns) -> None:
+        """Make ``returns.obs`` and ``returns.outputs`` the batch's observation and output arrays
+        from this step on, so that the step writes them in place (:data:`kernel.StepReturns`).
+
+        The previous arrays are left as they were: they belong to whoever received them from
+        the previous step. Every env's step or reset writes its whole row of both
+        (tests/test_paths.py checks it), so nothing of the previous step is lost."""
+        self.arrays = self.arrays._replace(obs=returns.obs, outputs=returns.outputs)
+        self.obs = returns.obs
+        self.outputs = returns.outputs
 
     def write_filter_step(self, i: int, step: FilterStep) -> None:
         """Copy a Python filter's diagnostics into the kernel's output row i.
