@@ -134,6 +134,40 @@ def test_the_kernel_bumps_the_signal_once_per_call_and_an_empty_one_not_at_all()
     assert T.NO_SIGNAL.shape == (0,) and signal[0] == 3
 
 
+def test_a_worker_call_clears_its_python_flag_and_sets_it_again_without_a_bump():
+    state, alone, actions, entry = twin_batches(100, 2)
+    for _ in range(10):
+        signal = np.array([4, 1, 1], dtype=np.int64)  # generation, flags of homes 1 and 2
+        counters = T.new_counters(3)
+        entry(signal, counters, 5, 2, actions, 0, state.arrays, state.no_returns)
+        assert signal.tolist() == [4, 1, 1]
+        assert counters[3] == 100  # a worker alone steps every range too
+        alone.step_all(actions, False, parallel=False)
+        assert np.array_equal(state.obs, alone.obs)
+
+
+def test_the_stepping_call_returns_though_a_worker_stays_in_python():
+    """The caller's wait for the workers is bounded: a worker stuck in Python (flag 1) delays
+    the step by a few microseconds of polling, and the caller still steps every env."""
+    state, alone, actions, entry = twin_batches(90, 4)
+    signal = np.array([0, 1, 1], dtype=np.int64)
+    for step in range(1, 6):
+        counters = T.new_counters(3)
+        entry(signal, counters, 5, 0, actions, 0, state.arrays, state.no_returns)
+        assert signal.tolist() == [step, 1, 1] and counters[3] == 90
+        alone.step_all(actions, False, parallel=False)
+        assert np.array_equal(state.obs, alone.obs)
+
+
+def test_a_polling_worker_leaves_its_flag_clear_until_a_step_begins():
+    signal = np.array([5, 1], dtype=np.int64)
+    assert T.await_step(signal, 1, 6, 1000) is False  # no step began: it goes to sleep
+    assert signal[1] == 0
+    signal[:] = [6, 1]
+    assert T.await_step(signal, 1, 6, 1000) is True  # the step began: back in Python
+    assert signal[1] == 1
+
+
 def test_a_pool_step_wakes_its_workers_through_the_kernel_and_they_take_part():
     n = 40 * T.CHUNK
     vec = SharedControlVectorEnv(n, config={"guarantees": "ignore"})
@@ -156,7 +190,7 @@ def test_a_pool_step_wakes_its_workers_through_the_kernel_and_they_take_part():
         entry(signal, counters, T.CHUNK, home, actions, 0, state.arrays, state.no_returns)
 
     pool = T.step_pool(2)
-    before = int(pool._generation[0])
+    before = pool.generation
     homes = []
     work = T._Job.work
 
@@ -172,7 +206,7 @@ def test_a_pool_step_wakes_its_workers_through_the_kernel_and_they_take_part():
             steps += 1
     finally:
         T._Job.work = work
-    assert int(pool._generation[0]) == before + steps  # one bump per step, made by the kernel
+    assert pool.generation == before + steps  # one bump per step, made by the kernel
     assert homes.count(0) == steps
     assert 1 in homes  # the worker saw a bump and stepped envs from its home range
 

@@ -654,6 +654,35 @@ def gather_returns(mode: int, a, r) -> None:
         gather_env(i, mode, a, r)
 
 
+#: Polls the stepping thread makes for the chunks still being stepped by the workers (about
+#: 1.5 ms here), and then for each worker to leave Python (about 40 us); see await_workers.
+STEPPED_POLLS = 200_000
+PYTHON_POLLS = 5_000
+
+
+@jit
+def await_workers(signal, counters, n: int) -> None:
+    """Poll, without the GIL, until all ``n`` envs of the step are stepped (``counters[-1]``) and
+    every worker's flag ``signal[1:]`` says it is out of Python, each for a bounded number of
+    polls.
+
+    The stepping thread needs the GIL when it returns. A worker that has just finished its last
+    chunk holds the GIL for a few microseconds on its way back to its compiled poll; a thread that
+    asks for the GIL then sleeps on it, and waking it took 50-100 us on these virtual machines,
+    which cost a fifth of the steps at N = 1024 a third of their time. Waiting here, compiled and
+    polling, costs the few microseconds instead. The bounds keep a worker that the OS has
+    descheduled from holding the step up for long: the caller then returns and waits as before.
+    """
+    stepped = counters.shape[0] - 1
+    for _ in range(STEPPED_POLLS):  # noqa: SIM110 - a loop numba compiles
+        if fetch_add(counters, stepped, 0) >= n:
+            break
+    for worker in range(1, signal.shape[0]):
+        for _ in range(PYTHON_POLLS):  # noqa: SIM110 - a loop numba compiles
+            if fetch_add(signal, worker, 0) <= 0:
+                break
+
+
 @jit_entry
 def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a, r) -> None:
     """One control period of envs taken ``chunk`` at a time from shared counters, with autoreset.
@@ -670,9 +699,14 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
     env is stepped exactly once, by whichever thread took it; every env's step reads and writes
     only its own rows, so the results do not depend on the threads.
 
-    ``signal`` (int64, shape (1,) or (0,)): a counter to add 1 to before anything else, so that
-    threads polling it learn that the step has begun (:class:`shared_env.sim.threads.StepPool`);
-    empty for none.
+    ``signal`` (int64, shape (T,) for a step on T threads, or (0,) for a call on its own): the
+    thread pool's generation counter ``signal[0]`` and, for each worker thread (``home`` >= 1),
+    ``signal[home]``, which is 1 while that thread runs Python code and 0 while it runs compiled
+    code (:class:`shared_env.sim.threads.StepPool`). The caller (``home`` 0) adds 1 to the
+    generation before anything else, so that the polling workers learn that the step has begun,
+    and before it returns waits, without the GIL, until every env has been stepped and every
+    worker is back in compiled code (:func:`await_workers`). A worker clears its flag for the
+    call and sets it again on return.
 
     ``mode`` AUTORESET_NEXT_STEP: envs whose ``done`` flag is set are reset instead of stepped
     (their action is ignored, reward 0, not terminated). AUTORESET_SAME_STEP: envs that end
@@ -688,8 +722,9 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
     rather than in helper functions, because numba inlines a helper's whole call tree again at
     each level, and two more levels doubled the first compile (135 s of CPU against 74 s).
     """
-    if signal.shape[0] > 0:
-        fetch_add(signal, 0, 1)
+    pooled = signal.shape[0] > 0
+    if pooled:
+        fetch_add(signal, 0 if home == 0 else home, 1 if home == 0 else -1)
     n = actions.shape[0]
     ranges = counters.shape[0] - 1
     for k in range(ranges):
@@ -721,6 +756,11 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
                         a.status[i] = reset_episode(i, a)
                 gather_env(i, mode, a, r)
             fetch_add(counters, ranges, stop - start)
+    if pooled:
+        if home == 0:
+            await_workers(signal, counters, n)
+        else:
+            fetch_add(signal, home, 1)
 
 
 @jit_entry

@@ -35,21 +35,22 @@ from shared_env.sim.jit import fetch_add, jit_entry
 #: that envs of different threads rarely share a cache line.
 CHUNK = 32
 
-#: Polls of a shared counter before a thread goes to sleep on it: a worker waits this long for
-#: the next step (about 0.3 ms here), and the stepping thread for the last chunks (about 1.5 ms).
-#: Waking a sleeping thread took 50-100 us on these virtual machines, a third of a step at
-#: N = 1024; polling is done in compiled code, without the GIL.
+#: Polls of the pool's generation counter before a worker goes to sleep on its semaphore: a
+#: worker waits this long for the next step (about 0.3 ms here). Waking a sleeping thread took
+#: 50-100 us on these virtual machines, a third of a step at N = 1024; polling is done in
+#: compiled code, without the GIL. The stepping thread's own polls are the kernel's
+#: (:func:`shared_env.sim.kernel.await_workers`).
 WORKER_POLLS = 40_000
-CALLER_POLLS = 200_000
 
 #: ``call(counters, signal, home)`` calls the batch kernel with the step's shared counters
-#: (:func:`new_counters`) from the thread's ``home`` range. ``signal`` is the pool's generation
-#: counter (int64, shape (1,)) on the stepping thread and an empty array on a worker: the kernel
-#: adds 1 to it when it starts, in compiled code without the GIL, which is what tells the
-#: polling workers that a step has begun (see :class:`StepPool`).
+#: (:func:`new_counters`) from the thread's ``home`` range. ``signal`` is the pool's signal array
+#: (int64, one entry per thread): ``signal[0]`` the generation counter, ``signal[k]`` worker k's
+#: in-Python flag. The kernel called from home 0 adds 1 to the generation when it starts, in
+#: compiled code without the GIL, which is what tells the polling workers that a step has begun,
+#: and returns only once the workers are out of Python (see :class:`StepPool`).
 KernelCall = Callable[[np.ndarray, np.ndarray, int], Any]
 
-#: The ``signal`` of a call that starts nothing (a worker's, or a step on one thread).
+#: The ``signal`` of a call on its own: it starts nothing and waits for nothing.
 NO_SIGNAL = np.zeros(0, dtype=np.int64)
 
 
@@ -71,10 +72,15 @@ def step_threads() -> int:
 
 
 @jit_entry
-def poll_until(counters, index: int, target: int, polls: int) -> bool:
-    """Whether ``counters[index]`` reaches ``target`` within ``polls`` atomic reads (no GIL)."""
-    for _ in range(polls):  # noqa: SIM110 - a loop numba compiles
-        if fetch_add(counters, index, 0) >= target:
+def await_step(signal, home: int, target: int, polls: int) -> bool:
+    """Worker ``home``'s wait for the next step, without the GIL: its in-Python flag
+    ``signal[home]`` is cleared, then the generation ``signal[0]`` is polled until it reaches
+    ``target`` (the flag is set again and True returned) or ``polls`` reads have been made
+    (False, the flag left clear: the worker is going to sleep)."""
+    fetch_add(signal, home, -1)
+    for _ in range(polls):
+        if fetch_add(signal, 0, 0) >= target:
+            fetch_add(signal, home, 1)
             return True
     return False
 
@@ -109,17 +115,22 @@ class _Job:
 class StepPool:
     """``threads - 1`` daemon worker threads plus the calling thread (see the module docstring).
 
-    A step bumps the pool's generation counter; a worker polls it for WORKER_POLLS reads after
-    its last step and then sleeps on its semaphore, which the next step releases only for
+    A step bumps the generation counter ``signal[0]``; a worker polls it for WORKER_POLLS reads
+    after its last step and then sleeps on its semaphore, which the next step releases only for
     workers that said they sleep. The stepping thread, once no chunk is left, polls for the
-    chunks still being stepped before it sleeps on the step's event.
+    chunks still being stepped and then for the workers to be out of Python before it returns
+    (:func:`shared_env.sim.kernel.await_workers`), and sleeps on the step's event only if that
+    takes too long.
 
-    The bump is made by the kernel call itself, once it has released the GIL: a worker that sees
-    it returns from its compiled poll into Python and so needs the GIL. Bumped from Python, the
-    stepping thread still held the GIL at that moment, and the worker slept on the GIL's
-    condition variable until woken, 50-100 us on these virtual machines, which cost the whole
-    gain of a second thread at N = 1024. A worker that goes to sleep just as a step starts misses
-    that step (the stepping thread takes its chunks) and is woken for the next.
+    Both waits avoid one cost: a thread that asks for the GIL while another holds it sleeps on
+    it, and waking it took 50-100 us on these virtual machines, about a third of a step at
+    N = 1024. So the bump is made by the kernel call itself, once it has released the GIL (a
+    worker that sees it returns from its compiled poll into Python and needs the GIL; bumped
+    from Python, the stepping thread still held it), and the stepping thread does not take the
+    GIL back while a worker runs Python on its way from its last chunk to its next poll: each
+    worker's flag ``signal[k]`` is 1 while it runs Python and 0 while it polls, sleeps or steps
+    envs. A worker that goes to sleep just as a step starts misses that step (the stepping
+    thread takes its chunks) and is woken for the next.
     """
 
     def __init__(self, threads: int) -> None:
@@ -127,7 +138,8 @@ class StepPool:
             raise ValueError(f"threads={threads!r} is invalid: a pool needs at least 2")
         self.threads = threads
         self._job: _Job | None = None
-        self._generation = np.zeros(1, dtype=np.int64)
+        self._signal = np.ones(threads, dtype=np.int64)
+        self._signal[0] = 0
         self._sleeping = [False] * (threads - 1)
         self._wake = [threading.Semaphore(0) for _ in range(threads - 1)]
         self._busy = threading.Lock()
@@ -135,18 +147,25 @@ class StepPool:
             name = f"shared_env-step-{index + 1}"
             threading.Thread(target=self._serve, args=(index,), name=name, daemon=True).start()
 
+    @property
+    def generation(self) -> int:
+        """Steps this pool has begun."""
+        return int(self._signal[0])
+
     def _serve(self, index: int) -> None:
+        home = index + 1
         seen = 0
         while True:
-            if not poll_until(self._generation, 0, seen + 1, WORKER_POLLS):
+            if not await_step(self._signal, home, seen + 1, WORKER_POLLS):
                 self._sleeping[index] = True
-                if self._generation[0] <= seen:
+                if self._signal[0] <= seen:
                     self._wake[index].acquire()
                 self._sleeping[index] = False
-            seen = int(self._generation[0])
+                self._signal[home] += 1  # back in Python (only this thread writes its flag)
+            seen = int(self._signal[0])
             job = self._job
             if job is not None:
-                job.work(index + 1)
+                job.work(home, self._signal)
 
     def run(self, call: KernelCall, n_envs: int) -> bool:
         """Step ``n_envs`` envs through ``call`` on the pool's threads.
@@ -161,9 +180,8 @@ class StepPool:
             for index, sleeping in enumerate(self._sleeping):
                 if sleeping:
                     self._wake[index].release()
-            job.work(0, self._generation)
-            stepped = self.threads
-            if job.error is None and not poll_until(job.counters, stepped, n_envs, CALLER_POLLS):
+            job.work(0, self._signal)
+            if job.error is None and job.counters[self.threads] < n_envs:
                 job.all_done.wait()
             self._job = None
             if job.error is not None:
