@@ -669,9 +669,10 @@ def await_workers(signal, counters, n: int) -> None:
     The stepping thread needs the GIL when it returns. A worker that has just finished its last
     chunk holds the GIL for a few microseconds on its way back to its compiled poll; a thread that
     asks for the GIL then sleeps on it, and waking it took 50-100 us on these virtual machines,
-    which cost a fifth of the steps at N = 1024 a third of their time. Waiting here, compiled and
-    polling, costs the few microseconds instead. The bounds keep a worker that the OS has
-    descheduled from holding the step up for long: the caller then returns and waits as before.
+    against a step of 100-150 us at N = 1024 on two threads. Waiting here, compiled and polling,
+    costs the few microseconds instead. The bounds keep a worker that the OS has descheduled from
+    holding the step up for long: the caller then returns (and waits on the step's event if
+    envs are still being stepped).
     """
     stepped = counters.shape[0] - 1
     for _ in range(STEPPED_POLLS):  # noqa: SIM110 - a loop numba compiles

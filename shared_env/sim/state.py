@@ -55,6 +55,11 @@ _COLUMNS: dict[str, tuple[int, bool]] = {
 }
 
 
+#: Positions of the step's observation and output arrays in :data:`kernel.KernelArrays`.
+_OBS_FIELD = K.KernelArrays._fields.index("obs")
+_OUTPUTS_FIELD = K.KernelArrays._fields.index("outputs")
+
+
 class KernelState:
     """Kernel arrays for ``n_envs`` environments plus the Python view of them.
 
@@ -286,7 +291,10 @@ class KernelState:
         The previous arrays are left as they were: they belong to whoever received them from
         the previous step. Every env's step or reset writes its whole row of both
         (tests/test_paths.py checks it), so nothing of the previous step is lost."""
-        self.arrays = self.arrays._replace(obs=returns.obs, outputs=returns.outputs)
+        fields = list(self.arrays)  # namedtuple._replace takes 1 us, a tenth of a step at N = 1
+        fields[_OBS_FIELD] = returns.obs
+        fields[_OUTPUTS_FIELD] = returns.outputs
+        self.arrays = K.KernelArrays._make(fields)
         self.obs = returns.obs
         self.outputs = returns.outputs
 
