@@ -102,3 +102,10 @@ def test_any_finite_pair_rounds_like_libm(y, x):
 def test_any_bearing_rounds_like_libm(angle, radius):
     y, x = radius * math.sin(angle), radius * math.cos(angle)
     assert float32_bits(atan2_float32(y, x)) == float32_bits(math.atan2(y, x))
+
+
+def test_float32_arguments_are_widened_first():
+    rng = np.random.default_rng(4)
+    for y, x in rng.standard_normal((2000, 2)).astype(np.float32):
+        expected = math.atan2(float(y), float(x))
+        assert float32_bits(atan2_float32(y, x)) == float32_bits(expected)

@@ -296,11 +296,13 @@ def test_same_step_autoreset_is_refused():
 
 
 def test_seeds_per_env_then_an_unseeded_reset_and_another_batch_size():
-    config = EnvConfig.from_mapping({"max_steps": 30, "guarantees": "ignore"})
+    # 10 steps of 15 mm cannot reach a wall (0.3 m margin) or an obstacle from a sampled start,
+    # so the unseeded episode runs to the step limit whatever start it draws.
+    config = EnvConfig.from_mapping({"max_steps": 10, "guarantees": "ignore"})
     operator = make_operator("noisy(inner=random)")
     run_batch_episodes(SharedControlVectorEnv(3, config=config), operator, [1, 2, 3])
     trajectory = run_episode(SharedControlEnv(config=config), operator)
-    assert len(trajectory) == 30
+    assert len(trajectory) == 10
 
 
 def test_episode_columns_hand_out_copies():

@@ -156,3 +156,74 @@ def test_a_later_step_leaves_earlier_returns_alone():
     for value, copy in zip(first[:4], kept, strict=True):
         assert np.array_equal(value, copy)
     assert np.array_equal(first[4]["omega"], omega)
+
+
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
+def test_a_partial_reset_leaves_the_last_returns_alone(mode):
+    """A reset writes copies of the arrays the last step returned, never those arrays."""
+    vec = SharedControlVectorEnv(
+        4, scenario="random", config={"guarantees": "ignore"}, autoreset_mode=mode
+    )
+    vec.reset(seed=3)
+    for _ in range(5):
+        obs, reward, terminated, truncated, info = vec.step(np.zeros((4, 1)))
+    kept = obs.copy()
+    vec.reset(options={"reset_mask": np.array([True, False, False, False])})
+    assert np.array_equal(obs, kept)
+    assert np.all(np.asarray(info["t"]) > 0.0)  # read after the reset: still the step's values
+    assert vec.state.time(0) == 0.0 and vec.state.time(1) > 0.0
+
+
+def test_a_step_without_returns_leaves_the_last_returns_alone():
+    vec = SharedControlVectorEnv(4, scenario="random", config={"guarantees": "ignore"})
+    vec.reset(seed=3)
+    obs = vec.step(np.zeros((4, 1)))[0]
+    kept = obs.copy()
+    vec.state.step_all(np.zeros(4), same_step=False)  # as the SB3 adapter steps
+    assert np.array_equal(obs, kept)
+    assert not np.array_equal(vec.state.obs, kept)
+
+
+class FailingFilter(HarmonicFilterProxy):
+    """A Python filter that raises at the ``fail_at``-th call made to any of its copies (the
+    vector env gives each env its own copy; the count is the class's)."""
+
+    calls = 0
+
+    def __init__(self, fail_at: int) -> None:
+        super().__init__()
+        FailingFilter.calls = 0
+        self.fail_at = fail_at
+
+    def __call__(self, state, u_h, dt):
+        FailingFilter.calls += 1
+        if FailingFilter.calls == self.fail_at:
+            raise RuntimeError("filter failed")
+        return super().__call__(state, u_h, dt)
+
+
+def test_a_step_that_raises_leaves_no_uninitialised_rows(monkeypatch):
+    """Env 2's filter raises in the second step: envs 0 and 1 hold that step's values, envs 2
+    and 3 the first step's, and nothing holds the uninitialised step arrays' contents."""
+    vec = SharedControlVectorEnv(
+        4, scenario="random", filter=FailingFilter(7), config={"guarantees": "ignore"}
+    )
+    state = vec.state
+    fresh = state.new_returns
+
+    def filled_returns():
+        returns = fresh()
+        returns.obs.fill(SENTINEL)
+        returns.outputs.fill(SENTINEL)
+        return returns
+
+    monkeypatch.setattr(state, "new_returns", filled_returns)
+    vec.reset(seed=1)
+    first = vec.step(np.zeros((4, 1)))[0].copy()
+    with pytest.raises(RuntimeError, match="filter failed"):
+        vec.step(np.zeros((4, 1)))
+    assert not (state.obs == np.float32(SENTINEL)).any()
+    assert not (state.outputs == SENTINEL).any()
+    assert np.array_equal(state.obs[2:], first[2:])
+    assert not np.array_equal(state.obs[:2], first[:2])
+    assert state.info(3)["active_obstacle"] >= -1

@@ -253,6 +253,15 @@ def test_an_error_in_a_step_reaches_the_caller_and_the_pool_recovers():
     assert done
 
 
+def test_a_worker_whose_call_raises_is_counted_back_in_python():
+    """The worker's flag is set again when its call raises (the kernel's own exit would have),
+    so the stepping thread keeps waiting for it correctly afterwards."""
+    signal = np.array([3, 0], dtype=np.int64)  # as if the kernel had cleared it and raised
+    job = T._Job(lambda counters, signal, home: 1 / 0, 10, 2)
+    job.work(1, signal)
+    assert isinstance(job.error, ZeroDivisionError) and signal.tolist() == [3, 1]
+
+
 def test_a_busy_pool_declines_and_the_step_runs_on_the_calling_thread():
     pool = T.step_pool(2)
     entered = threading.Event()

@@ -75,11 +75,16 @@ def atan2_estimate(y: float, x: float) -> float:
 
 @jit
 def atan2_float32(y: float, x: float) -> float:
-    """A double equal to ``math.atan2(y, x)`` after rounding to float32 (module docstring)."""
-    if not (TINY < abs(x) < HUGE and TINY < abs(y) < HUGE):
-        return math.atan2(y, x)
-    angle = atan2_estimate(y, x)
+    """A double equal to ``math.atan2(y, x)`` after rounding to float32 (module docstring);
+    float32 arguments are widened to double first, as ``math.atan2`` does in Python."""
+    # np.float64, not float(): numba keeps a float32 as float32 in float(), and would type a
+    # rebound argument as the argument's own type.
+    wide_y = np.float64(y)
+    wide_x = np.float64(x)
+    if not (TINY < abs(wide_x) < HUGE and TINY < abs(wide_y) < HUGE):
+        return math.atan2(wide_y, wide_x)
+    angle = atan2_estimate(wide_y, wide_x)
     margin = abs(angle) * MARGIN
     if np.float32(angle - margin) != np.float32(angle + margin):
-        return math.atan2(y, x)
+        return math.atan2(wide_y, wide_x)
     return angle

@@ -122,6 +122,10 @@ class KernelState:
         self._entries: dict[Any, Any] = {}
         for key in arrays._fields:
             setattr(self, key, getattr(arrays, key))
+        #: Whether ``obs`` and ``outputs`` are the arrays the last step returned (_write_into).
+        self._lent = False
+        #: The rows of ``obs`` and ``outputs`` the step under way has not written yet.
+        self._unwritten: Any = slice(0, 0)
 
     # --- episodes -------------------------------------------------------------------------
     def write_spec(self, i: int, scenario: Scenario, start: Any = None, target: Any = None) -> None:
@@ -139,6 +143,10 @@ class KernelState:
 
     def reset(self, i: int, start: Any = None, target: Any = None) -> None:
         """Draw and start a new episode for env i; ValueError if the scenario cannot be drawn."""
+        self._reclaim()
+        self._reset_env(i, start, target)
+
+    def _reset_env(self, i: int, start: Any = None, target: Any = None) -> None:
         one_off = start is not None or target is not None
         if one_off:
             self.write_spec(i, self.scenarios[i], start, target)
@@ -192,6 +200,11 @@ class KernelState:
         With a compiled filter this is the batch kernel over a state of one env (i = 0), without
         autoreset: the kernel's only compiled copy of the control period.
         """
+        if self._lent:
+            self._reclaim()
+        self._step_env(i, action)
+
+    def _step_env(self, i: int, action: float) -> None:
         if self.compiled:
             if self.n_envs != 1 or i != 0:
                 raise ValueError(
@@ -239,9 +252,26 @@ class KernelState:
         ``outputs`` become the state's own from then on (:meth:`_write_into`).
         """
         mode = K.AUTORESET_SAME_STEP if same_step else K.AUTORESET_NEXT_STEP
-        wanted = self.no_returns if returns is None else returns
-        if returns is not None:
-            self._write_into(returns)
+        if returns is None:
+            self._reclaim()
+            self._step_batch(actions, mode, parallel, self.no_returns)
+            return
+        previous = (self.obs, self.outputs)
+        self._write_into(returns)
+        self._unwritten = slice(0, None)
+        try:
+            self._step_batch(actions, mode, parallel, returns)
+        except BaseException:
+            # The step's arrays stay the state's own: the rows it did not reach keep the
+            # previous step's values, so the state is as the error left it and not uninitialised.
+            rows = self._unwritten
+            self.obs[rows] = previous[0][rows]
+            self.outputs[rows] = previous[1][rows]
+            raise
+
+    def _step_batch(
+        self, actions: np.ndarray, mode: int, parallel: bool, wanted: K.StepReturns
+    ) -> None:
         if self.compiled:
             actions = np.ascontiguousarray(actions, dtype=np.float64)
             arrays = self.arrays
@@ -265,24 +295,30 @@ class KernelState:
             if threads < 2 or not step_pool(threads).run(run_chunks, self.n_envs):
                 entry(NO_SIGNAL, new_counters(), self.n_envs, 0, actions, mode, arrays, wanted)
             if np.count_nonzero(self.status):
+                # An env whose NEXT_STEP reset failed was neither reset nor stepped.
+                next_step = mode == K.AUTORESET_NEXT_STEP
+                self._unwritten = np.flatnonzero(self.status) if next_step else slice(0, 0)
                 for i in np.flatnonzero(self.status):
                     raise_for_status(int(self.status[i]), self.scenarios[i], self.spec[i])
             return
+        same_step = mode == K.AUTORESET_SAME_STEP
         for i in range(self.n_envs):
+            self._unwritten = slice(i, None)
             if not same_step and self.done[i]:
-                self.reset(i)
+                self._reset_env(i)
                 self.done[i] = 0
                 continue
-            self.step_one(i, float(actions[i]))
+            self._step_env(i, float(actions[i]))
+            self._unwritten = slice(i + 1, None)
             ended = bool(self.outputs[i, O.TERMINATED] or self.outputs[i, O.TRUNCATED])
             self.done[i] = ended
             if ended and same_step:
                 self.final_obs[i] = self.obs[i]
                 self.final_outputs[i] = self.outputs[i]
                 self.final_fstate[i] = self.fstate[i]
-                self.reset(i)
-        if returns is not None:
-            self.call(K.gather_returns, mode, self.arrays, returns)
+                self._reset_env(i)
+        if wanted.rewards.shape[0]:
+            self.call(K.gather_returns, mode, self.arrays, wanted)
 
     def _write_into(self, returns: K.StepReturns) -> None:
         """Make ``returns.obs`` and ``returns.outputs`` the batch's observation and output arrays
@@ -297,6 +333,19 @@ class KernelState:
         self.arrays = K.KernelArrays._make(fields)
         self.obs = returns.obs
         self.outputs = returns.outputs
+        self._lent = True
+
+    def _reclaim(self) -> None:
+        """Before anything but a step with returns writes ``obs`` or ``outputs`` (a reset, a step
+        without returns): copies of the arrays the last step returned become the state's own,
+        so that what the caller holds is never written again."""
+        if not self._lent:
+            return
+        fields = list(self.arrays)
+        fields[_OBS_FIELD] = self.obs = self.obs.copy()
+        fields[_OUTPUTS_FIELD] = self.outputs = self.outputs.copy()
+        self.arrays = K.KernelArrays._make(fields)
+        self._lent = False
 
     def write_filter_step(self, i: int, step: FilterStep) -> None:
         """Copy a Python filter's diagnostics into the kernel's output row i.

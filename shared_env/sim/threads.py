@@ -105,6 +105,8 @@ class _Job:
         try:
             self.call(self.counters, signal, home)
         except BaseException as error:  # noqa: BLE001 - re-raised on the stepping thread
+            if home > 0 and signal.shape[0] > home:
+                signal[home] = 1  # back in Python, whether or not the kernel cleared the flag
             self.error = error
             self.all_done.set()
             return
