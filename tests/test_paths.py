@@ -111,6 +111,19 @@ def test_python_filter_vector_env_equals_compiled_vector_env(mode):
 SENTINEL = 7.5e30
 
 
+def fill_step_arrays_with_sentinel(state, monkeypatch) -> None:
+    """Make every step's fresh observation and output arrays start out full of SENTINEL."""
+    fresh = state.new_returns
+
+    def filled_returns():
+        returns = fresh()
+        returns.obs.fill(SENTINEL)
+        returns.outputs.fill(SENTINEL)
+        return returns
+
+    monkeypatch.setattr(state, "new_returns", filled_returns)
+
+
 @pytest.mark.parametrize("filter_name", ["harmonic", "cbf", "none", "python"])
 @pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
 def test_every_step_writes_whole_rows_of_obs_and_outputs(filter_name, mode, monkeypatch):
@@ -123,15 +136,7 @@ def test_every_step_writes_whole_rows_of_obs_and_outputs(filter_name, mode, monk
         12, scenario="random", filter=safety_filter, config=config, autoreset_mode=mode
     )
     state = vec.state
-    fresh = state.new_returns
-
-    def filled_returns():
-        returns = fresh()
-        returns.obs.fill(SENTINEL)
-        returns.outputs.fill(SENTINEL)
-        return returns
-
-    monkeypatch.setattr(state, "new_returns", filled_returns)
+    fill_step_arrays_with_sentinel(state, monkeypatch)
     vec.reset(seed=2)
     ended = 0
     for action in np.random.default_rng(4).uniform(-1, 1, (100, 12, 1)):
@@ -209,15 +214,7 @@ def test_a_step_that_raises_leaves_no_uninitialised_rows(monkeypatch):
         4, scenario="random", filter=FailingFilter(7), config={"guarantees": "ignore"}
     )
     state = vec.state
-    fresh = state.new_returns
-
-    def filled_returns():
-        returns = fresh()
-        returns.obs.fill(SENTINEL)
-        returns.outputs.fill(SENTINEL)
-        return returns
-
-    monkeypatch.setattr(state, "new_returns", filled_returns)
+    fill_step_arrays_with_sentinel(state, monkeypatch)
     vec.reset(seed=1)
     first = vec.step(np.zeros((4, 1)))[0].copy()
     with pytest.raises(RuntimeError, match="filter failed"):

@@ -725,7 +725,7 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
     """
     pooled = signal.shape[0] > 0
     if pooled:
-        fetch_add(signal, 0 if home == 0 else home, 1 if home == 0 else -1)
+        fetch_add(signal, home, 1 if home == 0 else -1)  # bump the generation, or clear a flag
     n = actions.shape[0]
     ranges = counters.shape[0] - 1
     for k in range(ranges):

@@ -307,6 +307,7 @@ class KernelState:
             if not same_step and self.done[i]:
                 self._reset_env(i)
                 self.done[i] = 0
+                self._unwritten = slice(i + 1, None)
                 continue
             self._step_env(i, float(actions[i]))
             self._unwritten = slice(i + 1, None)
@@ -317,6 +318,7 @@ class KernelState:
                 self.final_outputs[i] = self.outputs[i]
                 self.final_fstate[i] = self.fstate[i]
                 self._reset_env(i)
+        self._unwritten = slice(0, 0)
         if wanted.rewards.shape[0]:
             self.call(K.gather_returns, mode, self.arrays, wanted)
 
@@ -327,25 +329,23 @@ class KernelState:
         The previous arrays are left as they were: they belong to whoever received them from
         the previous step. Every env's step or reset writes its whole row of both
         (tests/test_paths.py checks it), so nothing of the previous step is lost."""
-        fields = list(self.arrays)  # namedtuple._replace takes 1 us, a tenth of a step at N = 1
-        fields[_OBS_FIELD] = returns.obs
-        fields[_OUTPUTS_FIELD] = returns.outputs
-        self.arrays = K.KernelArrays._make(fields)
-        self.obs = returns.obs
-        self.outputs = returns.outputs
+        self._use(returns.obs, returns.outputs)
         self._lent = True
 
     def _reclaim(self) -> None:
         """Before anything but a step with returns writes ``obs`` or ``outputs`` (a reset, a step
         without returns): copies of the arrays the last step returned become the state's own,
         so that what the caller holds is never written again."""
-        if not self._lent:
-            return
-        fields = list(self.arrays)
-        fields[_OBS_FIELD] = self.obs = self.obs.copy()
-        fields[_OUTPUTS_FIELD] = self.outputs = self.outputs.copy()
+        if self._lent:
+            self._use(self.obs.copy(), self.outputs.copy())
+            self._lent = False
+
+    def _use(self, obs: np.ndarray, outputs: np.ndarray) -> None:
+        """Make ``obs`` and ``outputs`` the batch's arrays, in :attr:`arrays` and as attributes."""
+        fields = list(self.arrays)  # namedtuple._replace takes 1 us, a tenth of a step at N = 1
+        fields[_OBS_FIELD] = self.obs = obs
+        fields[_OUTPUTS_FIELD] = self.outputs = outputs
         self.arrays = K.KernelArrays._make(fields)
-        self._lent = False
 
     def write_filter_step(self, i: int, step: FilterStep) -> None:
         """Copy a Python filter's diagnostics into the kernel's output row i.
