@@ -224,3 +224,23 @@ def test_a_step_that_raises_leaves_no_uninitialised_rows(monkeypatch):
     assert np.array_equal(state.obs[2:], first[2:])
     assert not np.array_equal(state.obs[:2], first[:2])
     assert state.info(3)["active_obstacle"] >= -1
+
+
+def test_a_failed_autoreset_leaves_no_uninitialised_rows(monkeypatch):
+    """Env 1's next episode cannot be drawn: the NEXT_STEP step that resets it raises, and its
+    rows keep the last step's values instead of the fresh arrays' contents."""
+    from shared_env.sim.layout import SP
+
+    config = {"guarantees": "ignore", "max_steps": 2}
+    vec = SharedControlVectorEnv(3, scenario="random", config=config)
+    state = vec.state
+    fill_step_arrays_with_sentinel(state, monkeypatch)
+    vec.reset(seed=0)
+    vec.step(np.zeros((3, 1)))
+    last = vec.step(np.zeros((3, 1)))[0].copy()  # every episode is truncated here
+    state.spec[1, SP.MIN_TARGET] = 1e9  # no target that far away fits in the workspace
+    with pytest.raises(ValueError, match="target"):
+        vec.step(np.zeros((3, 1)))
+    assert not (state.obs == np.float32(SENTINEL)).any()
+    assert not (state.outputs == SENTINEL).any()
+    assert np.array_equal(state.obs[1], last[1])
