@@ -721,7 +721,7 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
     so the :data:`KernelArrays` tuple (about 160 machine words, passed by value) is not pushed
     once per env-step to a call, which cost 16% of the step; and it is written out in the loop
     rather than in helper functions, because numba inlines a helper's whole call tree again at
-    each level, and two more levels doubled the first compile (135 s of CPU against 74 s).
+    each level, and two more levels doubled the first compile (133-140 s of CPU against 71-73 s).
     """
     pooled = signal.shape[0] > 0
     if pooled:

@@ -428,8 +428,9 @@ class KernelState:
         return BatchInfo(_INFO_RECIPES, source.make)
 
     def step_infos(self, returns: K.StepReturns) -> BatchInfo:
-        """:meth:`infos` of a step from the snapshots the kernel wrote into ``returns`` (which
-        the info then owns: nothing is copied)."""
+        """:meth:`infos` of a step from the arrays the kernel wrote into ``returns``, read without
+        a copy: its outputs are the state's own until the next step or reset (:meth:`_reclaim`)
+        replaces them, and its state snapshot is the info's alone."""
         mask = np.ones(self.n_envs, dtype=bool)
         return BatchInfo(_INFO_RECIPES, _InfoSource(returns.outputs, returns.state, mask).make)
 

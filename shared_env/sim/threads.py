@@ -163,7 +163,7 @@ class StepPool:
                 if self._signal[0] <= seen:
                     self._wake[index].acquire()
                 self._sleeping[index] = False
-                self._signal[home] += 1  # back in Python (only this thread writes its flag)
+                self._signal[home] = 1  # back in Python (only this thread writes its flag)
             seen = int(self._signal[0])
             job = self._job
             if job is not None:
