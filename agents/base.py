@@ -251,9 +251,31 @@ def batch_info_of(info: Mapping[str, Any] | None, single: bool, n: int) -> Mappi
 
 
 def obstacle_slot(obs: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(clearance, bearing, radius) columns of the k-th nearest obstacle in a batch."""
+    """(clearance, bearing, radius) columns of the k-th nearest obstacle in a batch (k from 0);
+    ValueError naming ``obstacles_observed`` when the observation reports fewer obstacles."""
     base = ObservationSpec.of(obs).obstacle(k)
     return obs[:, base], obs[:, base + 1], obs[:, base + 2]
+
+
+def check_observation_length(obs: np.ndarray, expected: int, what: str) -> None:
+    """Raise ValueError unless observations (..., d) have the length ``expected`` a trained
+    policy takes; the message gives both as ``obstacles_observed`` counts."""
+    size = int(np.shape(obs)[-1])
+    if size == expected:
+        return
+    trained = _observed_count(expected)
+    given = _observed_count(size)
+    raise ValueError(
+        f"{what} takes observations of length {expected} ({trained}); this env gives length "
+        f"{size} ({given}): make the env with the obstacles_observed the policy was trained with"
+    )
+
+
+def _observed_count(size: int) -> str:
+    try:
+        return f"obstacles_observed={ObservationSpec.of(np.empty(size)).k_obstacles}"
+    except ValueError:
+        return "not a SharedControl observation"
 
 
 def heading(obs: np.ndarray) -> np.ndarray:

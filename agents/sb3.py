@@ -45,7 +45,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvWrapper
 
-from agents.base import BaseOperator
+from agents.base import BaseOperator, check_observation_length
 from shared_env.config import EnvConfig
 from shared_env.env import SharedControlEnv
 from shared_env.filters import SafetyFilter
@@ -678,5 +678,8 @@ class PPOOperator(BaseOperator):
             self.model.set_random_seed(int(seed))
 
     def act_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        shape = self.model.observation_space.shape
+        if shape is not None and len(shape) == 1:
+            check_observation_length(obs, shape[0], f"the policy {self.path.name}")
         actions, _ = self.model.predict(obs.astype(np.float32), deterministic=self.deterministic)
         return np.asarray(actions, dtype=np.float64).reshape(obs.shape[0])

@@ -124,3 +124,13 @@ def test_a_row_read_as_scalars_equals_the_columns_read_as_arrays():
         for key, (col, kind) in L.INFO_OUTPUTS.items():
             expected = L.output_column(kind, rows[:, col])[k]
             assert values[key] == expected and type(values[key]) is type(expected.item()), key
+
+
+@pytest.mark.parametrize("k", [0, 1, 3])
+def test_an_obstacle_beyond_the_observed_ones_raises_naming_obstacles_observed(k):
+    spec = ObservationSpec(k)
+    for j in range(k):
+        assert spec.obstacle(j) == L.OBS_HEAD + L.OBS_PER_OBSTACLE * j
+    for j in (k, -1):
+        with pytest.raises(ValueError, match=f"obstacles_observed={k} is too few"):
+            spec.obstacle(j)

@@ -84,6 +84,22 @@ def test_restart_forgets_the_switch():
     assert act(policy, observation(0.9, 0.0)) == [float(np.float32(0.1))]
 
 
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_a_family_that_reads_the_nearest_obstacle_needs_one_observed(family):
+    """Without obstacle triples (obstacles_observed=0) a family that reads the nearest
+    obstacle raises naming obstacles_observed instead of reading the tail in its place; the
+    others act. An aiming step (the safe zone) reads the bearing too."""
+    policy = FamilyPolicy(family, np.zeros((1, FAMILIES[family])), dt=0.05)
+    obs = np.zeros((1, ObservationSpec(0).size), dtype=np.float32)
+    reads = family in OBSERVATION_FAMILIES or family == "worst-case-bias"
+    outside = (np.full(1, "safe"), np.full(1, -1), np.zeros(1))
+    if reads:
+        with pytest.raises(ValueError, match="obstacles_observed=0 is too few"):
+            policy.act(obs, *outside)
+    else:
+        assert np.isfinite(policy.act(obs, *outside)).all()
+
+
 def test_bearing_feedback_finds_the_unfiltered_collision():
     result = falsify(
         "none",

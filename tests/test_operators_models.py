@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from agents import (
+    OPERATORS,
     Attention,
     BangBang,
     Crossover,
@@ -26,9 +27,11 @@ from agents import (
     Tremor,
     TremorAliasingWarning,
     Waypoints,
+    make_operator,
 )
 from agents.base import BaseOperator
 from agents.human import FAJEN_WARREN_2003, fajen_warren_acceleration, pure_pursuit_curvature
+from shared_env.env import SharedControlEnv
 from shared_env.sim import layout as K
 
 D = K.observation_size(3)
@@ -395,3 +398,29 @@ def test_random_operator_is_uniform_on_the_range():
 def test_bad_parameters_raise_naming_the_field(build, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(".", r"\.")):
         build()
+
+
+@pytest.mark.parametrize("k_observed", [0, 1])
+@pytest.mark.parametrize("name", sorted(OPERATORS))
+def test_every_named_operator_acts_or_names_obstacles_observed(name, k_observed):
+    """With fewer observed obstacles than the defaults, an operator either acts (finite, in
+    [-1, 1]) or raises a ValueError that names obstacles_observed: never an IndexError, and
+    never another observation field read in place of an obstacle's."""
+    config = {"obstacles_observed": k_observed, "guarantees": "ignore"}
+    env = SharedControlEnv(config=config, scenario="paper-room")
+    obs, info = env.reset(seed=3)
+    arguments = {"points": [(2.0, 2.0), (3.0, 3.0)]} if name == "waypoints" else {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        operator = make_operator(name, **arguments)
+    operator.reset(seed=0)
+    try:
+        for _ in range(3):
+            action = operator.act(obs, info)
+            assert action.shape == (1,) and np.all(np.abs(action) <= 1.0)
+            obs, _, _, _, info = env.step(action)
+    except ValueError as error:
+        assert "obstacles_observed" in str(error)
+        reads_obstacles = {"persistent-turn", "toward-obstacle", "worst-case"}
+        assert name in reads_obstacles or name.startswith(("ppo-", "bc-")), name
+        assert k_observed == 0 or name.startswith(("ppo-", "bc-")), name

@@ -577,7 +577,14 @@ class ObservationSpec:
         return cls(k)
 
     def obstacle(self, k: int) -> int:
-        """Index of the k-th obstacle triple's first entry (its clearance)."""
+        """Index of the k-th obstacle triple's first entry (its clearance), k from 0 (the
+        nearest); ValueError, naming ``obstacles_observed``, when the observation has no k-th
+        triple."""
+        if not 0 <= k < self.k_obstacles:
+            raise ValueError(
+                f"obstacles_observed={self.k_obstacles} is too few: obstacle {k + 1} (counting "
+                f"from the nearest) is read, so the env needs obstacles_observed >= {k + 1}"
+            )
         return OBS_HEAD + OBS_PER_OBSTACLE * k
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:

@@ -122,7 +122,8 @@ class FamilyPolicy:
         elif self.family in OBSERVATION_FAMILIES:
             action = self._feedback(obs)
         else:
-            toward = np.clip(AIM_GAIN * obs[:, 8].astype(np.float64), -1.0, 1.0)
+            bearing = obs[:, ObservationSpec.of(obs).obstacle(0) + 1].astype(np.float64)
+            toward = np.clip(AIM_GAIN * bearing, -1.0, 1.0)
             worst = np.clip(np.sign(theta_tilde) * p[:, 0] + p[:, 1], -1.0, 1.0)
             action = np.where(active_obstacle >= 0, worst, toward)
         self.step += 1
