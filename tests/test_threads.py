@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import multiprocessing
 import threading
+import time
 
 import numba
 import numpy as np
@@ -139,7 +140,8 @@ def test_a_worker_call_clears_its_python_flag_and_sets_it_again_without_a_bump()
     for _ in range(10):
         signal = np.array([4, 1, 1], dtype=np.int64)  # generation, flags of homes 1 and 2
         counters = T.new_counters(3)
-        entry(signal, counters, 5, 2, actions, 0, state.arrays, state.no_returns)
+        began = entry(signal, counters, 5, 2, actions, 0, state.arrays, state.no_returns)
+        assert began is False  # it polled for a next step that did not begin
         assert signal.tolist() == [4, 1, 1]
         assert counters[3] == 100  # a worker alone steps every range too
         alone.step_all(actions, False, parallel=False)
@@ -157,6 +159,12 @@ def test_the_stepping_call_returns_though_a_worker_stays_in_python():
         assert signal.tolist() == [step, 1, 1] and counters[3] == 90
         alone.step_all(actions, False, parallel=False)
         assert np.array_equal(state.obs, alone.obs)
+
+
+def test_await_generation_polls_until_the_generation_moves_past_the_given_one():
+    assert K.await_generation(np.array([6, 0], dtype=np.int64), 5, 1000) is True
+    assert K.await_generation(np.array([5, 0], dtype=np.int64), 5, 1000) is False
+    assert K.await_generation(np.array([9, 0], dtype=np.int64), 5, 0) is False  # no poll made
 
 
 def test_a_polling_worker_leaves_its_flag_clear_until_a_step_begins():
@@ -187,21 +195,24 @@ def test_a_pool_step_wakes_its_workers_through_the_kernel_and_they_take_part():
     )
 
     def call(counters, signal, home):
-        entry(signal, counters, T.CHUNK, home, actions, 0, state.arrays, state.no_returns)
+        return entry(signal, counters, T.CHUNK, home, actions, 0, state.arrays, state.no_returns)
 
     pool = T.step_pool(2)
     before = pool.generation
     homes = []
+    outcomes = []
     work = T._Job.work
 
     def recording(job, home, signal=T.NO_SIGNAL):
-        work(job, home, signal)
+        outcome = work(job, home, signal)
         homes.append(home)
+        outcomes.append((home, outcome))
+        return outcome
 
     T._Job.work = recording
     try:
         steps = 0
-        while steps < 50 or (1 not in homes and steps < 2000):
+        while steps < 50 or ((1, True) not in outcomes and steps < 2000):
             assert pool.run(call, n)
             steps += 1
     finally:
@@ -209,6 +220,17 @@ def test_a_pool_step_wakes_its_workers_through_the_kernel_and_they_take_part():
     assert pool.generation == before + steps  # one bump per step, made by the kernel
     assert homes.count(0) == steps
     assert 1 in homes  # the worker saw a bump and stepped envs from its home range
+    # The stepping thread's calls never poll for a next step; a worker's call, polling after
+    # its chunks, saw the next step begin: it went from one step to the next through Python
+    # while the stepping thread was in compiled code.
+    assert {outcome for home, outcome in outcomes if home == 0} == {False}
+    assert (1, True) in outcomes
+    # Without a next step the worker goes to sleep, and asleep it counts as out of Python.
+    deadline = time.monotonic() + 10.0
+    while not pool._sleeping[0] and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert pool._sleeping[0] and pool._signal[1] == 0
+    assert pool.run(call, n) and pool.generation == before + steps + 1
 
 
 @numba.njit(nogil=True)

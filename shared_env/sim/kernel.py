@@ -666,13 +666,13 @@ def await_workers(signal, counters, n: int) -> None:
     every worker's flag ``signal[1:]`` says it is out of Python, each for a bounded number of
     polls.
 
-    The stepping thread needs the GIL when it returns. A worker that has just finished its last
-    chunk holds the GIL for a few microseconds on its way back to its compiled poll; a thread that
-    asks for the GIL then sleeps on it, and waking it took 50-100 us on these virtual machines,
-    against a step of 100-150 us at N = 1024 on two threads. Waiting here, compiled and polling,
-    costs the few microseconds instead. The bounds keep a worker that the OS has descheduled from
-    holding the step up for long: the caller then returns (and waits on the step's event if
-    envs are still being stepped).
+    The stepping thread needs the GIL when it returns. A worker that came late to the step (it
+    was still on its way from Python into the kernel when the last chunk was taken) holds the
+    GIL for a few microseconds; a thread that asks for the GIL then sleeps on it, and waking it
+    took 50-100 us on these virtual machines, against a step of 100-150 us at N = 1024 on two
+    threads. Waiting here, compiled and polling, costs the few microseconds instead. The bounds
+    keep a worker that the OS has descheduled from holding the step up for long: the caller
+    then returns (and waits on the step's event if envs are still being stepped).
     """
     stepped = counters.shape[0] - 1
     for _ in range(STEPPED_POLLS):  # noqa: SIM110 - a loop numba compiles
@@ -684,8 +684,23 @@ def await_workers(signal, counters, n: int) -> None:
                 break
 
 
+#: Polls a worker makes, once its chunks are done, for the next step to begin before it returns
+#: to Python (about 0.3 ms here); see batch_chunks.
+NEXT_STEP_POLLS = 40_000
+
+
+@jit
+def await_generation(signal, generation: int, polls: int) -> bool:
+    """Poll, without the GIL, until the generation ``signal[0]`` exceeds ``generation`` (True)
+    or ``polls`` reads have been made (False)."""
+    for _ in range(polls):  # noqa: SIM110 - a loop numba compiles
+        if fetch_add(signal, 0, 0) > generation:
+            return True
+    return False
+
+
 @jit_entry
-def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a, r) -> None:
+def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a, r) -> bool:
     """One control period of envs taken ``chunk`` at a time from shared counters, with autoreset.
 
     The N envs are split into R = ``counters.shape[0] - 1`` equal ranges; ``counters[r]`` is how
@@ -707,7 +722,11 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
     generation before anything else, so that the polling workers learn that the step has begun,
     and before it returns waits, without the GIL, until every env has been stepped and every
     worker is back in compiled code (:func:`await_workers`). A worker clears its flag for the
-    call and sets it again on return.
+    call, and once no chunk is left polls the generation for up to NEXT_STEP_POLLS reads
+    (:func:`await_generation`), so that it returns to Python when the next step has begun and
+    the stepping thread has let go of the GIL, not while the stepping thread returns; it sets
+    its flag again on return. Returns whether that next step began (False from home 0 and from
+    a call on its own).
 
     ``mode`` AUTORESET_NEXT_STEP: envs whose ``done`` flag is set are reset instead of stepped
     (their action is ignored, reward 0, not terminated). AUTORESET_SAME_STEP: envs that end
@@ -724,8 +743,13 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
     each level, and two more levels doubled the first compile (133-140 s of CPU against 71-73 s).
     """
     pooled = signal.shape[0] > 0
+    generation = 0
     if pooled:
-        fetch_add(signal, home, 1 if home == 0 else -1)  # bump the generation, or clear a flag
+        if home == 0:
+            fetch_add(signal, 0, 1)  # the step begins
+        else:
+            generation = fetch_add(signal, 0, 0)
+            fetch_add(signal, home, -1)  # out of Python
     n = actions.shape[0]
     ranges = counters.shape[0] - 1
     for k in range(ranges):
@@ -757,11 +781,14 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
                         a.status[i] = reset_episode(i, a)
                 gather_env(i, mode, a, r)
             fetch_add(counters, ranges, stop - start)
+    begun = False
     if pooled:
         if home == 0:
             await_workers(signal, counters, n)
         else:
-            fetch_add(signal, home, 1)
+            begun = await_generation(signal, generation, NEXT_STEP_POLLS)
+            fetch_add(signal, home, 1)  # back to Python
+    return begun
 
 
 @jit_entry

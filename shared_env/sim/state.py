@@ -288,8 +288,8 @@ class KernelState:
             )
             threads = step_threads() if parallel and self.n_envs > CHUNK else 1
 
-            def run_chunks(counters: np.ndarray, signal: np.ndarray, home: int) -> None:
-                entry(signal, counters, CHUNK, home, actions, mode, arrays, wanted)
+            def run_chunks(counters: np.ndarray, signal: np.ndarray, home: int) -> bool:
+                return entry(signal, counters, CHUNK, home, actions, mode, arrays, wanted)
 
             # A pool busy with another thread's step declines; then this thread steps alone.
             if threads < 2 or not step_pool(threads).run(run_chunks, self.n_envs):

@@ -30,24 +30,27 @@ import numba
 import numpy as np
 
 from shared_env.sim.jit import fetch_add, jit_entry
+from shared_env.sim.kernel import NEXT_STEP_POLLS, await_generation
 
 #: Envs taken per atomic add: small enough that a stalled thread holds little, large enough
 #: that envs of different threads rarely share a cache line.
 CHUNK = 32
 
 #: Polls of the pool's generation counter before a worker goes to sleep on its semaphore: a
-#: worker waits this long for the next step (about 0.3 ms here). Waking a sleeping thread took
+#: worker waits this long for the next step (about 0.3 ms here), first at the end of its kernel
+#: call and, if it had no chunk to do, in :func:`await_step`. Waking a sleeping thread took
 #: 50-100 us on these virtual machines, a third of a step at N = 1024; polling is done in
 #: compiled code, without the GIL. The stepping thread's own polls are the kernel's
 #: (:func:`shared_env.sim.kernel.await_workers`).
-WORKER_POLLS = 40_000
+WORKER_POLLS = NEXT_STEP_POLLS
 
 #: ``call(counters, signal, home)`` calls the batch kernel with the step's shared counters
 #: (:func:`new_counters`) from the thread's ``home`` range. ``signal`` is the pool's signal array
 #: (int64, one entry per thread): ``signal[0]`` the generation counter, ``signal[k]`` worker k's
 #: in-Python flag. The kernel called from home 0 adds 1 to the generation when it starts, in
 #: compiled code without the GIL, which is what tells the polling workers that a step has begun,
-#: and returns only once the workers are out of Python (see :class:`StepPool`).
+#: and returns only once the workers are out of Python (see :class:`StepPool`). Called from a
+#: worker's home it returns whether the next step began while it polled for it at the end.
 KernelCall = Callable[[np.ndarray, np.ndarray, int], Any]
 
 #: The ``signal`` of a call on its own: it starts nothing and waits for nothing.
@@ -78,10 +81,9 @@ def await_step(signal, home: int, target: int, polls: int) -> bool:
     ``target`` (the flag is set again and True returned) or ``polls`` reads have been made
     (False, the flag left clear: the worker is going to sleep)."""
     fetch_add(signal, home, -1)
-    for _ in range(polls):
-        if fetch_add(signal, 0, 0) >= target:
-            fetch_add(signal, home, 1)
-            return True
+    if await_generation(signal, target - 1, polls):
+        fetch_add(signal, home, 1)
+        return True
     return False
 
 
@@ -101,38 +103,45 @@ class _Job:
         self.all_done = threading.Event()
         self.error: BaseException | None = None
 
-    def work(self, home: int, signal: np.ndarray = NO_SIGNAL) -> None:
+    def work(self, home: int, signal: np.ndarray = NO_SIGNAL) -> bool | None:
+        """Step envs from ``home``. From a worker's home, returns whether the next step began
+        while the kernel polled for it after the last chunk (None if the call raised)."""
         try:
-            self.call(self.counters, signal, home)
+            begun = bool(self.call(self.counters, signal, home))
         except BaseException as error:  # noqa: BLE001 - re-raised on the stepping thread
             if home > 0 and signal.shape[0] > home:
                 signal[home] = 1  # back in Python, whether or not the kernel cleared the flag
             self.error = error
             self.all_done.set()
-            return
+            return None
         if self.counters[-1] >= self.n_envs:
             self.all_done.set()
+        return begun
 
 
 class StepPool:
     """``threads - 1`` daemon worker threads plus the calling thread (see the module docstring).
 
-    A step bumps the generation counter ``signal[0]``; a worker polls it for WORKER_POLLS reads
-    after its last step and then sleeps on its semaphore, which the next step releases only for
-    workers that said they sleep. The stepping thread, once no chunk is left, polls for the
-    chunks still being stepped and then for the workers to be out of Python before it returns
+    A step bumps the generation counter ``signal[0]``. A worker's kernel call, once its chunks
+    are done, polls it for WORKER_POLLS reads (:func:`shared_env.sim.kernel.batch_chunks`) and
+    returns when the next step has begun, so the worker goes back to Python only while the
+    stepping thread runs compiled code; a worker that saw no step in that time sleeps on its
+    semaphore, which the next step releases only for workers that said they sleep. The
+    stepping thread, once no chunk is left, polls for the chunks still being stepped and then
+    for the workers to be out of Python before it returns
     (:func:`shared_env.sim.kernel.await_workers`), and sleeps on the step's event only if that
     takes too long.
 
-    Both waits avoid one cost: a thread that asks for the GIL while another holds it sleeps on
+    These waits avoid one cost: a thread that asks for the GIL while another holds it sleeps on
     it, and waking it took 50-100 us on these virtual machines, about a third of a step at
     N = 1024. So the bump is made by the kernel call itself, once it has released the GIL (a
     worker that sees it returns from its compiled poll into Python and needs the GIL; bumped
-    from Python, the stepping thread still held it), and the stepping thread does not take the
-    GIL back while a worker runs Python on its way from its last chunk to its next poll: each
-    worker's flag ``signal[k]`` is 1 while it runs Python and 0 while it polls, sleeps or steps
-    envs. A worker that goes to sleep just as a step starts misses that step (the stepping
-    thread takes its chunks) and is woken for the next.
+    from Python, the stepping thread still held it); a worker's trip through Python from one
+    step's chunks to the next step's is made while the stepping thread is in compiled code;
+    and the stepping thread does not take the GIL back while a worker that came late is still
+    in Python: each worker's flag ``signal[k]`` is 1 while it runs Python and 0 while it
+    polls, sleeps or steps envs. A worker that goes to sleep just as a step starts misses that
+    step (the stepping thread takes its chunks) and is woken for the next.
     """
 
     def __init__(self, threads: int) -> None:
@@ -157,8 +166,12 @@ class StepPool:
     def _serve(self, index: int) -> None:
         home = index + 1
         seen = 0
+        begun = False  # the last kernel call saw the next step begin
+        polled = False  # it polled for the next step and saw none
         while True:
-            if not await_step(self._signal, home, seen + 1, WORKER_POLLS):
+            # Poll for the next step unless the kernel call just did; then sleep.
+            if not begun and (polled or not await_step(self._signal, home, seen + 1, WORKER_POLLS)):
+                self._signal[home] = 0  # asleep: not in Python for the stepping thread
                 self._sleeping[index] = True
                 if self._signal[0] <= seen:
                     self._wake[index].acquire()
@@ -166,8 +179,9 @@ class StepPool:
                 self._signal[home] = 1  # back in Python (only this thread writes its flag)
             seen = int(self._signal[0])
             job = self._job
-            if job is not None:
-                job.work(home, self._signal)
+            outcome = None if job is None else job.work(home, self._signal)
+            begun = outcome is True
+            polled = outcome is False
 
     def run(self, call: KernelCall, n_envs: int) -> bool:
         """Step ``n_envs`` envs through ``call`` on the pool's threads.
