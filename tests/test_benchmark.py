@@ -199,8 +199,12 @@ def test_resume_reuses_finished_cells(tmp_path):
     assert same_rows(first.rows, second.rows)
 
 
-def _benchmark_command(out: Path, k_a1_values: list[float], workers: int) -> list[str]:
-    """scripts/benchmark.py: harmonic against worst-case, one cell per k_a1 value, one seed."""
+def _benchmark_command(
+    out: Path, k_a1_values: list[float], workers: int, max_steps: int | None = None
+) -> list[str]:
+    """scripts/benchmark.py: harmonic against worst-case, one cell per k_a1 value, one seed
+    (the smoke preset's 600 steps an episode unless ``max_steps`` says otherwise)."""
+    steps = [] if max_steps is None else ["--set", f"max_steps={max_steps}"]
     return [
         sys.executable,
         str(ROOT / "scripts" / "benchmark.py"),
@@ -212,6 +216,7 @@ def _benchmark_command(out: Path, k_a1_values: list[float], workers: int) -> lis
         "--workers", str(workers),
         "--no-progress",
         "--out", str(out),
+        *steps,
     ]  # fmt: skip
 
 
@@ -470,8 +475,15 @@ def _survivors(processes: dict[int, str], within_s: float) -> dict[int, str]:
 
 def _start_pooled_benchmark(out: Path) -> subprocess.Popen:
     """scripts/benchmark.py with two workers on a sweep long enough to be interrupted, once both
-    workers run (at least two cells finished and three children: two workers, the tracker)."""
-    command = _benchmark_command(out, [1.0 + 0.25 * k for k in range(40)], workers=2)
+    workers run (at least two cells finished and three children: two workers, the tracker).
+
+    Episodes of 20,000 steps make the 38 cells after the first two take about 20 s here: a test
+    process that a loaded machine holds up for a few seconds between this check and its signal
+    still finds the sweep running (with the preset's 600 steps they took 1.5-3.5 s, and a
+    loaded run once found the sweep finished and its interrupt too late)."""
+    command = _benchmark_command(
+        out, [1.0 + 0.25 * k for k in range(40)], workers=2, max_steps=20_000
+    )
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     process = subprocess.Popen(
         command,
@@ -518,6 +530,7 @@ def test_ctrl_c_of_a_pooled_benchmark_stops_it_and_its_workers(tmp_path):
     assert code == 130
     assert not survivors, f"processes outlived the interrupted benchmark: {sorted(survivors)}"
     assert not list((tmp_path / "run" / "cells").glob("*.tmp"))
+    assert len(list((tmp_path / "run" / "cells").glob("*.json"))) < 40  # stopped mid-sweep
 
 
 # --- variants and the safety/authority trade-off ------------------------------------------------
