@@ -275,6 +275,46 @@ def test_an_error_in_a_step_reaches_the_caller_and_the_pool_recovers():
     assert done
 
 
+def test_a_step_that_raises_first_waits_for_the_envs_a_worker_is_still_stepping():
+    """An error (or Ctrl-C) on the stepping thread while a worker steps envs it took, as a
+    worker the OS descheduled mid-chunk would: the step raises only once the worker has
+    finished them, so no thread writes the state after the error reaches the caller."""
+    pool = T.step_pool(2)
+    lock = threading.Lock()
+    took = threading.Event()
+    finished = []
+
+    def call(counters, signal, home):
+        if home == 1:
+            if took.is_set():
+                return False  # a worker woken again for the same step finds nothing to take
+            with lock:
+                counters[1] += 10  # ten envs of the worker's range taken
+            took.set()
+            time.sleep(0.05)
+            with lock:
+                counters[-1] += 10  # and stepped
+            finished.append(True)
+            return False
+        signal[0] += 1  # the step begins, as the kernel would announce it
+        assert took.wait(10.0)
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        pool.run(call, 100)
+    assert finished == [True]
+    job = T._Job(lambda counters, signal, home: None, 100, 2)
+    job.counters[:] = [50, 10, 55]
+    assert job.in_flight() == 5
+    job.counters[:] = [70, 0, 50]  # a range counter overshoots by up to a chunk per thread
+    assert job.in_flight() == 0
+
+    def counting(counters, signal, home):
+        counters[-1] = 100
+
+    assert pool.run(counting, 100)  # the pool is free again
+
+
 def test_a_worker_whose_call_raises_is_counted_back_in_python():
     """The worker's flag is set again when its call raises (the kernel's own exit would have),
     so the stepping thread keeps waiting for it correctly afterwards."""

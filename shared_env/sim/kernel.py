@@ -685,7 +685,7 @@ def await_workers(signal, counters, n: int) -> None:
 
 
 #: Polls a worker makes, once its chunks are done, for the next step to begin before it returns
-#: to Python (about 0.3 ms here); see batch_chunks.
+#: to Python (0.2-0.3 ms here); see batch_chunks.
 NEXT_STEP_POLLS = 40_000
 
 

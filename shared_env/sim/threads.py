@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -37,12 +38,17 @@ from shared_env.sim.kernel import NEXT_STEP_POLLS, await_generation
 CHUNK = 32
 
 #: Polls of the pool's generation counter before a worker goes to sleep on its semaphore: a
-#: worker waits this long for the next step (about 0.3 ms here), first at the end of its kernel
+#: worker waits this long for the next step (0.2-0.3 ms here), first at the end of its kernel
 #: call and, if it had no chunk to do, in :func:`await_step`. Waking a sleeping thread took
 #: 50-100 us on these virtual machines, a third of a step at N = 1024; polling is done in
 #: compiled code, without the GIL. The stepping thread's own polls are the kernel's
 #: (:func:`shared_env.sim.kernel.await_workers`).
 WORKER_POLLS = NEXT_STEP_POLLS
+
+#: Seconds a step that ends in an error (Ctrl-C included) waits for the envs a worker is
+#: still stepping before it raises, and between its checks.
+SETTLE_S = 5.0
+SETTLE_POLL_S = 1e-4
 
 #: ``call(counters, signal, home)`` calls the batch kernel with the step's shared counters
 #: (:func:`new_counters`) from the thread's ``home`` range. ``signal`` is the pool's signal array
@@ -118,6 +124,21 @@ class _Job:
             self.all_done.set()
         return begun
 
+    def in_flight(self) -> int:
+        """Envs some thread has taken (from the range counters) but not yet stepped."""
+        ranges = self.counters.shape[0] - 1
+        taken = 0
+        for part in range(ranges):
+            size = (part + 1) * self.n_envs // ranges - part * self.n_envs // ranges
+            taken += min(int(self.counters[part]), size)
+        return taken - int(self.counters[ranges])
+
+    def await_in_flight(self, timeout_s: float) -> None:
+        """Sleep until no env of this step is being stepped, for at most ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        while self.in_flight() > 0 and time.monotonic() < deadline:
+            time.sleep(SETTLE_POLL_S)
+
 
 class StepPool:
     """``threads - 1`` daemon worker threads plus the calling thread (see the module docstring).
@@ -130,7 +151,9 @@ class StepPool:
     stepping thread, once no chunk is left, polls for the chunks still being stepped and then
     for the workers to be out of Python before it returns
     (:func:`shared_env.sim.kernel.await_workers`), and sleeps on the step's event only if that
-    takes too long.
+    takes too long (a worker the OS descheduled in the middle of a chunk); the worker then sets
+    the event once its end poll is over, up to 0.2-0.3 ms after its last chunk. A step that
+    ends in an error, a Ctrl-C included, first lets the workers finish the envs they took.
 
     These waits avoid one cost: a thread that asks for the GIL while another holds it sleeps on
     it, and waking it took 50-100 us on these virtual machines, about a third of a step at
@@ -190,8 +213,8 @@ class StepPool:
         """
         if not self._busy.acquire(blocking=False):
             return False
+        job = _Job(call, n_envs, self.threads)
         try:
-            job = _Job(call, n_envs, self.threads)
             self._job = job
             for index, sleeping in enumerate(self._sleeping):
                 if sleeping:
@@ -199,12 +222,18 @@ class StepPool:
             job.work(0, self._signal)
             if job.error is None and job.counters[self.threads] < n_envs:
                 job.all_done.wait()
-            self._job = None
             if job.error is not None:
                 raise job.error
             return True
         finally:
-            self._busy.release()
+            try:
+                # An error or Ctrl-C can end the wait while a worker (descheduled by the OS)
+                # still steps envs it took: let it finish, so that no thread writes the state
+                # once this call has returned.
+                job.await_in_flight(SETTLE_S)
+            finally:
+                self._job = None
+                self._busy.release()
 
 
 _pools: dict[int, StepPool] = {}
