@@ -142,8 +142,7 @@ class StatefulOperator(BaseOperator):
         n = obs.shape[0]
         if self.n_envs != n:
             self.n_envs = n
-            salt = zlib.crc32(type(self).__name__.encode())
-            self.rngs = env_generators(self.seed_value, n, self.rng, salt)
+            self.rngs = env_generators(self.seed_value, n, self.rng, self.stream_salt())
             self._restart = True
         if self._restart:
             self._restart = False
@@ -153,6 +152,13 @@ class StatefulOperator(BaseOperator):
         if t is None:
             return np.zeros(n, dtype=bool)
         return np.asarray(t, dtype=np.float64).reshape(n) == 0.0
+
+    def stream_salt(self) -> int:
+        """The ``salt`` of this operator's streams (:func:`env_generators`): a digest of its
+        class name, plus the number of operators of the same class it holds (a wrapper's inner,
+        and theirs), so that a wrapper and the operators it wraps, reset with the same seed,
+        draw different numbers, also when they are of one class (``noisy(inner=noisy(...))``)."""
+        return zlib.crc32(type(self).__name__.encode()) + held_of_class(self, type(self))
 
     def allocate(self, n: int) -> None:
         """Create the per-env state arrays for a batch of n envs."""
@@ -169,6 +175,18 @@ class StatefulOperator(BaseOperator):
         if starts.any():
             self.start_episodes(starts, obs, info)
         return self.step_batch(obs, info)
+
+
+def held_of_class(operator: Any, cls: type, _seen: set[int] | None = None) -> int:
+    """How many operators of class ``cls`` ``operator`` holds (as attributes with
+    ``act_batch``), directly or through the operators it holds."""
+    seen = set() if _seen is None else _seen
+    count = 0
+    for value in getattr(operator, "__dict__", {}).values():
+        if hasattr(value, "act_batch") and id(value) not in seen:
+            seen.add(id(value))
+            count += (type(value) is cls) + held_of_class(value, cls, seen)
+    return count
 
 
 class Wrapper(StatefulOperator):

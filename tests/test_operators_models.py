@@ -29,7 +29,7 @@ from agents import (
     Waypoints,
     make_operator,
 )
-from agents.base import BaseOperator
+from agents.base import BaseOperator, held_of_class
 from agents.human import FAJEN_WARREN_2003, fajen_warren_acceleration, pure_pursuit_curvature
 from shared_env.env import SharedControlEnv
 from shared_env.sim import layout as K
@@ -424,3 +424,20 @@ def test_every_named_operator_acts_or_names_obstacles_observed(name, k_observed)
         reads_obstacles = {"persistent-turn", "toward-obstacle", "worst-case"}
         assert name in reads_obstacles or name.startswith(("ppo-", "bc-")), name
         assert k_observed == 0 or name.startswith(("ppo-", "bc-")), name
+
+
+def test_nested_wrappers_of_one_class_draw_different_numbers():
+    """noisy(noisy(noisy(idle))) reset with one seed: each level has streams of its own (the
+    salt counts the operators of its class it holds), and the innermost draws like a lone
+    noisy(idle), so that operators without such nesting keep their streams."""
+    nested = make_operator("noisy(inner=noisy(inner=noisy(inner=idle, eps=1.0), eps=1.0), eps=1.0)")
+    alone = make_operator("noisy(inner=idle, eps=1.0)")
+    levels = [nested, nested.inner, nested.inner.inner]
+    for op in (nested, alone):
+        op.reset(seed=5)
+        op.act(blank_obs(3), {"t": np.zeros(3)})
+    draws = [[rng.random() for rng in op.rngs] for op in levels]
+    assert len({tuple(d) for d in draws}) == 3
+    assert draws[2] == [rng.random() for rng in alone.rngs]
+    held = Noisy(Noisy(Idle()))
+    assert [held.stream_salt() - held.inner.stream_salt(), held_of_class(held, Idle)] == [1, 1]
