@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -278,3 +279,23 @@ def test_the_cache_and_the_marker_go_to_a_folder_that_takes_a_file(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("")
     assert not jit._writable(blocker / "cache")  # under a file: no folder can be made
+
+
+def test_probes_of_one_folder_at_once_all_find_it_writable(tmp_path):
+    """Threads (like pool workers starting together) probing one folder: none removes another's
+    probe file, so none concludes that the folder is read-only and caches elsewhere. With one
+    probe name shared by all, about one probe in six failed here."""
+    from shared_env.sim import jit
+
+    results: list[bool] = []
+
+    def probe() -> None:
+        results.extend(jit._writable(tmp_path) for _ in range(2000))
+
+    threads = [threading.Thread(target=probe) for _ in range(4)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert results.count(False) == 0 and len(results) == 8000
+    assert not list(tmp_path.iterdir())

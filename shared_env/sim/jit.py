@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -57,12 +58,13 @@ def _user_cache_dir() -> str:
 
 def _writable(folder: str | Path) -> bool:
     """Whether files can be written in ``folder`` (made if missing): a probe file is written and
-    removed, since permission bits do not tell (read-only mounts, other owners)."""
+    removed, since permission bits do not tell (read-only mounts, other owners). Each call's
+    probe has a name of its own, so processes and threads that probe the folder at once (pool
+    workers starting together) do not remove each other's probe and conclude it is read-only."""
     try:
         os.makedirs(folder, exist_ok=True)
-        probe = os.path.join(folder, ".shared_env_write_probe")
-        with open(probe, "w"):
-            pass
+        handle, probe = tempfile.mkstemp(dir=folder, prefix=".shared_env_write_probe-")
+        os.close(handle)
         os.unlink(probe)
     except OSError:
         return False
