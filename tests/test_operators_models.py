@@ -403,9 +403,9 @@ def test_bad_parameters_raise_naming_the_field(build, message):
 @pytest.mark.parametrize("k_observed", [0, 1])
 @pytest.mark.parametrize("name", sorted(OPERATORS))
 def test_every_named_operator_acts_or_names_obstacles_observed(name, k_observed):
-    """With fewer observed obstacles than the defaults, an operator either acts (finite, in
-    [-1, 1]) or raises a ValueError that names obstacles_observed: never an IndexError, and
-    never another observation field read in place of an obstacle's."""
+    """With fewer observed obstacles than the defaults, an operator either acts (in [-1, 1])
+    or raises a ValueError that names obstacles_observed (never an IndexError), and only the
+    operators that read obstacle triples, or policies trained on three, raise it."""
     config = {"obstacles_observed": k_observed, "guarantees": "ignore"}
     env = SharedControlEnv(config=config, scenario="paper-room")
     obs, info = env.reset(seed=3)

@@ -135,6 +135,8 @@ class _Job:
 
     def await_in_flight(self, timeout_s: float) -> None:
         """Sleep until no env of this step is being stepped, for at most ``timeout_s``."""
+        if self.counters[-1] >= self.n_envs:
+            return  # every env stepped (the usual case, checked first: it is cheap)
         deadline = time.monotonic() + timeout_s
         while self.in_flight() > 0 and time.monotonic() < deadline:
             time.sleep(SETTLE_POLL_S)
@@ -211,9 +213,9 @@ class StepPool:
 
         Returns False, having done nothing, when the pool is in use by another thread.
         """
+        job = _Job(call, n_envs, self.threads)
         if not self._busy.acquire(blocking=False):
             return False
-        job = _Job(call, n_envs, self.threads)
         try:
             self._job = job
             for index, sleeping in enumerate(self._sleeping):
