@@ -59,8 +59,7 @@ class BaseOperator:
         (:func:`shared_env.analysis.benchmark.cell_episodes`)."""
         if not type(self).__dict__.get("batches_exactly", False):
             return False
-        held = (value for value in vars(self).values() if hasattr(value, "act_batch"))
-        return all(getattr(operator, "batch_matches_single", False) for operator in held)
+        return all(getattr(operator, "batch_matches_single", False) for operator in held(self))
 
     def act_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         """Actions (N,) for a batch of observations; ``info`` holds arrays of length N."""
@@ -177,13 +176,18 @@ class StatefulOperator(BaseOperator):
         return self.step_batch(obs, info)
 
 
+def held(operator: Any) -> Iterator[Any]:
+    """The operators ``operator`` holds directly: its attributes with ``act_batch``."""
+    return (v for v in getattr(operator, "__dict__", {}).values() if hasattr(v, "act_batch"))
+
+
 def held_of_class(operator: Any, cls: type, _seen: set[int] | None = None) -> int:
-    """How many operators of class ``cls`` ``operator`` holds (as attributes with
-    ``act_batch``), directly or through the operators it holds."""
+    """How many operators of class ``cls`` ``operator`` holds (:func:`held`), directly or
+    through the operators it holds."""
     seen = set() if _seen is None else _seen
     count = 0
-    for value in getattr(operator, "__dict__", {}).values():
-        if hasattr(value, "act_batch") and id(value) not in seen:
+    for value in held(operator):
+        if id(value) not in seen:
             seen.add(id(value))
             count += (type(value) is cls) + held_of_class(value, cls, seen)
     return count

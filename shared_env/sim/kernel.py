@@ -684,8 +684,11 @@ def await_workers(signal, counters, n: int) -> None:
                 break
 
 
-#: Polls a worker makes, once its chunks are done, for the next step to begin before it returns
-#: to Python (0.2-0.3 ms here); see batch_chunks.
+#: Polls of the pool's generation counter a worker makes for the next step before it goes to
+#: sleep on its semaphore (0.2-0.3 ms here): at the end of its batch_chunks call, once its
+#: chunks are done, and, if that call had no chunk to do, in
+#: :func:`shared_env.sim.threads.await_step`. Waking a sleeping thread took 50-100 us on these
+#: virtual machines, a third of a step at N = 1024; the polls run compiled, without the GIL.
 NEXT_STEP_POLLS = 40_000
 
 

@@ -37,14 +37,6 @@ from shared_env.sim.kernel import NEXT_STEP_POLLS, await_generation
 #: that envs of different threads rarely share a cache line.
 CHUNK = 32
 
-#: Polls of the pool's generation counter before a worker goes to sleep on its semaphore: a
-#: worker waits this long for the next step (0.2-0.3 ms here), first at the end of its kernel
-#: call and, if it had no chunk to do, in :func:`await_step`. Waking a sleeping thread took
-#: 50-100 us on these virtual machines, a third of a step at N = 1024; polling is done in
-#: compiled code, without the GIL. The stepping thread's own polls are the kernel's
-#: (:func:`shared_env.sim.kernel.await_workers`).
-WORKER_POLLS = NEXT_STEP_POLLS
-
 #: Seconds a step that ends in an error (Ctrl-C included) waits for the envs a worker is
 #: still stepping before it raises, and between its checks.
 SETTLE_S = 5.0
@@ -146,7 +138,7 @@ class StepPool:
     """``threads - 1`` daemon worker threads plus the calling thread (see the module docstring).
 
     A step bumps the generation counter ``signal[0]``. A worker's kernel call, once its chunks
-    are done, polls it for WORKER_POLLS reads (:func:`shared_env.sim.kernel.batch_chunks`) and
+    are done, polls it for NEXT_STEP_POLLS reads (:func:`shared_env.sim.kernel.batch_chunks`) and
     returns when the next step has begun, so the worker goes back to Python only while the
     stepping thread runs compiled code; a worker that saw no step in that time sleeps on its
     semaphore, which the next step releases only for workers that said they sleep. The
@@ -195,7 +187,8 @@ class StepPool:
         polled = False  # it polled for the next step and saw none
         while True:
             # Poll for the next step unless the kernel call just did; then sleep.
-            if not begun and (polled or not await_step(self._signal, home, seen + 1, WORKER_POLLS)):
+            signal = self._signal
+            if not begun and (polled or not await_step(signal, home, seen + 1, NEXT_STEP_POLLS)):
                 self._signal[home] = 0  # asleep: not in Python for the stepping thread
                 self._sleeping[index] = True
                 if self._signal[0] <= seen:
