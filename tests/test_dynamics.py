@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from shared_env.model.dynamics import (
@@ -64,6 +64,8 @@ def test_sinc_is_continuous_at_zero(a):
 
 @settings(max_examples=150, deadline=None)
 @given(angles, speeds, rates, periods, st.floats(-1.0, 1.0), st.floats(-1.0, 1.0))
+# A nearly straight arc (R = 4.2e6 m): |to_c - R| as a plain difference was 1.2e-10 m too large.
+@example(theta=0.0, v=0.5, omega=1.192092896e-07, dt=0.5, cx=0.15625, cy=1.0)
 def test_arc_min_distance_matches_dense_sampling(theta, v, omega, dt, cx, cy):
     x, y = 0.0, 0.0
     best = min(

@@ -85,27 +85,36 @@ def arc_min_distance(
     """Smallest distance from the point c to the arc that :func:`arc_step` travels.
 
     The nearest point of the whole circle lies on the ray from the arc's centre through c; it is
-    used when the arc sweeps past that ray, otherwise the nearer end point.
+    used when the arc sweeps past that ray, otherwise the nearer end point. Its distance
+    |to_c - R| is computed as (|d|^2 - 2 R d.n) / (to_c + |R|), with d = c - p and n the unit
+    normal from the start p towards the centre, which equals it exactly: the plain difference of
+    two lengths of the order of R cancels, and on a nearly straight arc (R of 10^6 m) it was
+    1e-10 m too large.
     """
     x1, y1, _ = arc_step(x, y, theta, v, omega, dt)
     turn = omega * dt
     if abs(turn) < STRAIGHT_TURN:
         return _segment_distance(x, y, x1, y1, cx, cy)
     radius = v / omega
-    ox = x - radius * math.sin(theta)
-    oy = y + radius * math.cos(theta)
-    end_min = min(math.hypot(cx - x, cy - y), math.hypot(cx - x1, cy - y1))
+    nx = -math.sin(theta)
+    ny = math.cos(theta)
+    ox = x + radius * nx
+    oy = y + radius * ny
+    dx = cx - x
+    dy = cy - y
+    end_min = min(math.hypot(dx, dy), math.hypot(cx - x1, cy - y1))
     to_c = math.hypot(cx - ox, cy - oy)
     if to_c == 0.0:
         return abs(radius)
+    circle = abs((dx * dx + dy * dy - 2.0 * radius * (dx * nx + dy * ny)) / (to_c + abs(radius)))
     if abs(turn) >= 2.0 * math.pi:
-        return abs(to_c - abs(radius))
+        return circle
     phase_start = math.atan2(y - oy, x - ox)
     phase_c = math.atan2(cy - oy, cx - ox)
     swept = (phase_c - phase_start) if turn > 0.0 else (phase_start - phase_c)
     swept = swept % (2.0 * math.pi)
     if swept <= abs(turn):
-        return min(end_min, abs(to_c - abs(radius)))
+        return min(end_min, circle)
     return end_min
 
 
