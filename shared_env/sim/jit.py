@@ -11,6 +11,14 @@ be compiled without numba's reference counting (``_nrt=False``), which otherwise
 increments on every array passed between the kernel's small functions and made a step several
 times slower. Numba versions that do not know the option compile with reference counting.
 
+Error model. The kernel is compiled with numba's ``error_model="numpy"``: a float division
+by zero gives inf or nan, as in NumPy, instead of raising ZeroDivisionError. Python's model puts a
+test and a branch before every division, and keeps the compiler from vectorising any loop that
+divides (the observation's bearings, :func:`shared_env.sim.kernel.write_bearings`). Every
+division of the kernel is either guarded or has a denominator that the configuration's checks
+keep positive; the results of all other divisions are the same under both models. With
+``NUMBA_DISABLE_JIT=1`` the plain Python functions keep Python's semantics.
+
 Caching. Numba's own cache checks only the source file of the function it compiled, but the
 kernel's entry points inline functions from many modules (a filter's step, the field, the
 plant): after an edit of one of those, numba would load stale machine code. The kernel's
@@ -156,9 +164,9 @@ def _mark_compiled() -> None:
 
 def _njit(**options):
     try:
-        decorator = numba.njit(_nrt=False, **options)
+        decorator = numba.njit(_nrt=False, error_model="numpy", **options)
     except (TypeError, KeyError, ValueError):  # pragma: no cover - older/newer numba
-        decorator = numba.njit(**options)
+        decorator = numba.njit(error_model="numpy", **options)
     return decorator
 
 
