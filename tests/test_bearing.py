@@ -10,7 +10,8 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from shared_env.sim.bearing import MARGIN, atan2_estimate, atan2_float32
+from shared_env.sim import kernel as K
+from shared_env.sim.bearing import MARGIN, atan2_estimate, atan2_float32, estimate_bearings
 
 
 def float32_bits(value: float) -> int:
@@ -109,3 +110,58 @@ def test_float32_arguments_are_widened_first():
     for y, x in rng.standard_normal((2000, 2)).astype(np.float32):
         expected = math.atan2(float(y), float(x))
         assert float32_bits(atan2_float32(y, x)) == float32_bits(expected)
+
+
+def batch_bearings(ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
+    """The bearings write_bearings puts into the observation for (ys, xs), 4 per env (the
+    target's and three obstacles'), from the arguments write_observation leaves for it."""
+    n = ys.size // 4
+    a = K.allocate(n, 1, 2, 3)
+    a.bearings[0] = ys[: 4 * n].reshape(4, n)
+    a.bearings[1] = xs[: 4 * n].reshape(4, n)
+    for start in range(0, n, 32):  # in chunks, as batch_chunks calls it
+        K.write_bearings(start, min(n, start + 32), a)
+    return np.stack([a.obs[:, K.bearing_slot(k)] for k in range(4)]).ravel()
+
+
+def libm_float32(ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
+    return np.array([math.atan2(y, x) for y, x in zip(ys, xs, strict=True)], dtype=np.float32)
+
+
+def test_the_batched_bearings_round_like_libm():
+    """write_bearings (the estimates of a chunk of envs in one vectorised loop, then the check)
+    agrees with libm bit for bit: over the circle, near float32 midpoints (where the check must
+    fall back) and for every pair of special values (zeros, subnormals, huge, inf, NaN)."""
+    rng = np.random.default_rng(4)
+    ys, xs = polar(rng.uniform(-math.pi, math.pi, 40_000), rng)
+    low = rng.uniform(-math.pi, math.pi, 40_000).astype(np.float32)
+    midpoints = (low.astype(np.float64) + np.nextafter(low, np.float32(np.inf))) / 2
+    mid_ys, mid_xs = polar(midpoints * (1.0 + rng.uniform(-1e-15, 1e-15, midpoints.size)), rng)
+    specials = [0.0, -0.0, 1.0, -1.0, 1e-310, -1e-310, 5e-324, 1e300, -1e308]
+    specials += [math.inf, -math.inf, math.nan]
+    pairs = np.array([(y, x) for y in specials for x in specials] * 4)
+    for y_values, x_values in ((ys, xs), (mid_ys, mid_xs), (pairs[:, 0], pairs[:, 1])):
+        got = batch_bearings(y_values, x_values)
+        expected = libm_float32(y_values, x_values)
+        assert got.view(np.uint32).tolist() == expected.view(np.uint32).tolist()
+
+
+def test_the_batched_estimates_fall_back_where_the_check_fails():
+    """estimate_bearings marks with NaN the inputs it cannot answer (out of the estimate's range,
+    or an estimate whose float32 is uncertain: exact float32 midpoints) and few others; the
+    estimates it keeps round like libm."""
+    rng = np.random.default_rng(5)
+    low = rng.uniform(-math.pi, math.pi, 2_000).astype(np.float32)
+    midpoints = (low.astype(np.float64) + np.nextafter(low, np.float32(np.inf))) / 2
+    mid_ys, mid_xs = np.sin(midpoints), np.cos(midpoints)
+    ys, xs = polar(rng.uniform(-math.pi, math.pi, 20_000), rng)
+    odd_ys, odd_xs = [0.0, 1.0, math.inf, math.nan, 1e-310], [0.0, 0.0, 1.0, 1.0, 1.0]
+    ys = np.concatenate([ys, mid_ys, odd_ys])
+    xs = np.concatenate([xs, mid_xs, odd_xs])
+    estimates = np.empty_like(ys)
+    estimate_bearings(ys, xs, estimates)
+    uncertain = np.isnan(estimates)
+    assert uncertain[20_000:].all()
+    assert uncertain[:20_000].sum() < 20
+    sure = ~uncertain
+    assert np.array_equal(np.float32(estimates[sure]), libm_float32(ys[sure], xs[sure]))

@@ -217,7 +217,7 @@ def direct(function: Callable[..., Any], *example_args: Any) -> Callable[..., An
     """``function``'s machine code for the types of ``example_args``, called without dispatch.
 
     A call through a numba dispatcher first works out the types of its arguments; for the
-    kernel's tuple of 17 arrays that took several microseconds, more than an env-step. The
+    kernel's tuple of 18 arrays that took several microseconds, more than an env-step. The
     returned callable is the compiled entry point of that one signature (compiled or loaded from
     the cache here if need be): it must only be given arguments of the same types, which the
     kernel's callers guarantee by passing the arrays they allocated (C-contiguous, fixed dtypes).

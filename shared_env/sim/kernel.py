@@ -49,7 +49,7 @@ from shared_env.model.dynamics import (
 )
 from shared_env.model.field import wrap_angle
 from shared_env.model.goal import MAX_DEGREE
-from shared_env.sim.bearing import atan2_float32
+from shared_env.sim.bearing import atan2_float32, estimate_bearings
 from shared_env.sim.jit import fetch_add, jit, jit_entry
 from shared_env.sim.layout import (
     ABSENT_CLEARANCE,
@@ -91,6 +91,9 @@ from shared_env.sim.layout import (
 #: * ``outputs`` (N, N_OUTPUTS): the step's outputs (``O``); ``obs`` (N, d) float32
 #: * ``spec`` (N, N_SPEC), ``fixed`` (N, n_max, 5): the episode specification (``SP``)
 #: * ``done``, ``status``, ``final_obs``, ``final_outputs``, ``final_fstate``: autoreset
+#: * ``bearings`` (3, 1 + K, N): the observation's bearings (the target's, then the K observed
+#:   obstacles'), as the (y, x) of their atan2 and its estimate, env last so that a pass over a
+#:   chunk of envs reads them contiguously (:func:`write_bearings`)
 KernelArrays = namedtuple(
     "KernelArrays",
     [
@@ -111,6 +114,7 @@ KernelArrays = namedtuple(
         "final_obs",
         "final_outputs",
         "final_fstate",
+        "bearings",
     ],
 )
 
@@ -153,14 +157,23 @@ def nearest_clearances(i: int, obstacles, n_obstacles: int, scratch):
 
 
 @jit
-def write_observation(i: int, a) -> None:
+def bearing_slot(k: int) -> int:
+    """The observation index of bearing k: the target's (k = 0), then obstacle k - 1's."""
+    return OBS_HEAD - 1 if k == 0 else OBS_HEAD + OBS_PER_OBSTACLE * (k - 1) + 1
+
+
+@jit
+def write_observation(i: int, a, defer_bearings: bool) -> None:
     """Observation row i from the true pose (see the index table of SharedControlEnv).
 
     The bearings are float32 values, so they come from :func:`atan2_float32`, which gives the
-    same float32 as ``math.atan2`` in half its time."""
+    same float32 as ``math.atan2`` in half its time. Their atan2 arguments are kept in
+    ``a.bearings``; with ``defer_bearings`` the bearings are left to :func:`write_bearings`,
+    which computes those of a chunk of envs at once."""
     fstate = a.fstate
     obstacles = a.obstacles
     scratch = a.scratch
+    bearings = a.bearings
     x = fstate[i, S.X]
     y = fstate[i, S.Y]
     cos_t = fstate[i, S.COS]
@@ -174,7 +187,8 @@ def write_observation(i: int, a) -> None:
     dx = fstate[i, S.TARGET_X] - x
     dy = fstate[i, S.TARGET_Y] - y
     row[5] = min(OBS_LIMIT, math.sqrt(dx * dx + dy * dy))
-    row[6] = atan2_float32(cos_t * dy - sin_t * dx, cos_t * dx + sin_t * dy)
+    bearings[0, 0, i] = cos_t * dy - sin_t * dx
+    bearings[1, 0, i] = cos_t * dx + sin_t * dy
     n = a.istate[i, I.N_OBSTACLES]
     k_obs = int(a.params[P.K_OBS])
     previous = -math.inf
@@ -190,20 +204,46 @@ def write_observation(i: int, a) -> None:
                 chosen_c = c
         base = OBS_HEAD + OBS_PER_OBSTACLE * k
         if chosen < 0:
+            # atan2(0, 0) = 0: the bearing an absent obstacle reports
             row[base] = ABSENT_CLEARANCE
-            row[base + 1] = 0.0
+            bearings[0, k + 1, i] = 0.0
+            bearings[1, k + 1, i] = 0.0
             row[base + 2] = 0.0
         else:
             ox = obstacles[i, chosen, OB_X] - x
             oy = obstacles[i, chosen, OB_Y] - y
             row[base] = min(OBS_LIMIT, chosen_c)
-            row[base + 1] = atan2_float32(cos_t * oy - sin_t * ox, cos_t * ox + sin_t * oy)
+            bearings[0, k + 1, i] = cos_t * oy - sin_t * ox
+            bearings[1, k + 1, i] = cos_t * ox + sin_t * oy
             row[base + 2] = obstacles[i, chosen, OB_RO]
             previous = chosen_c
             previous_j = chosen
     tail = OBS_HEAD + OBS_PER_OBSTACLE * k_obs
     row[tail] = min(OBS_LIMIT, max(-OBS_LIMIT, fstate[i, S.OMEGA]))
     row[tail + 1] = a.outputs[i, O.K_S]
+    if not defer_bearings:
+        for k in range(k_obs + 1):
+            row[bearing_slot(k)] = atan2_float32(bearings[0, k, i], bearings[1, k, i])
+
+
+@jit
+def write_bearings(start: int, stop: int, a) -> None:
+    """The bearings of the observation rows of envs [start, stop) from their atan2 arguments in
+    ``a.bearings`` (:func:`write_observation`): the same float32 values as
+    :func:`atan2_float32`: the checked estimates of all the envs first, in one loop the compiler
+    vectorises (:func:`~shared_env.sim.bearing.estimate_bearings`), then ``math.atan2`` where
+    the check failed.
+    Rows whose bearings are already written get them again, unchanged."""
+    bearings = a.bearings
+    for k in range(bearings.shape[1]):
+        ys = bearings[0, k]
+        xs = bearings[1, k]
+        estimates = bearings[2, k]
+        estimate_bearings(ys[start:stop], xs[start:stop], estimates[start:stop])
+        slot = bearing_slot(k)
+        for i in range(start, stop):
+            angle = estimates[i]
+            a.obs[i, slot] = angle if angle == angle else math.atan2(ys[i], xs[i])
 
 
 @jit
@@ -384,7 +424,7 @@ def reset_env(i: int, a) -> None:
     out[O.V] = params[P.V]
     out[O.TARGET_DISTANCE] = target_distance
     out[O.FEASIBLE] = 1.0
-    write_observation(i, a)
+    write_observation(i, a, False)
 
 
 @jit_entry
@@ -476,8 +516,9 @@ def filter_call(
 
 
 @jit
-def advance(i: int, u_h: float, omega_command: float, a) -> None:
-    """Limits, the exact arc (Eq. 1), outcome flags, reward terms and the next observation.
+def advance(i: int, u_h: float, omega_command: float, a, defer_bearings: bool) -> None:
+    """Limits, the exact arc (Eq. 1), outcome flags, reward terms and the next observation
+    (its bearings left to :func:`write_bearings` with ``defer_bearings``).
 
     The clearance along the arc is computed exactly (:func:`arc_min_distance`) for every obstacle
     whose boundary lies within two step lengths of the arc's end points, which includes every
@@ -618,7 +659,7 @@ def advance(i: int, u_h: float, omega_command: float, a) -> None:
     out[O.REWARD] = r_progress + r_reach + r_collision + r_oob + r_time + r_intervention + r_closing
     fstate[i, S.PREV_TARGET_DIST] = target_distance
     fstate[i, S.PREV_CLEARANCE] = clearance
-    write_observation(i, a)
+    write_observation(i, a, defer_bearings)
 
 
 @jit
@@ -740,7 +781,7 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
 
     This is the one compiled copy of a control period (measure, filter, advance): the single env
     steps through it too (N = 1, NO_AUTORESET). The period is inlined into the loop over envs,
-    so the :data:`KernelArrays` tuple (about 160 machine words, passed by value) is not pushed
+    so the :data:`KernelArrays` tuple (about 170 machine words, passed by value) is not pushed
     once per env-step to a call, which cost 16% of the step; and it is written out in the loop
     rather than in helper functions, because numba inlines a helper's whole call tree again at
     each level, and two more levels doubled the first compile (133-140 s of CPU against 71-73 s).
@@ -774,15 +815,17 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
                     u_h = a.params[P.U_H] * min(1.0, max(-1.0, actions[i]))  # clipped action
                     measure(i, a)
                     omega = filter_step(i, u_h, a)
-                    advance(i, u_h, omega, a)
+                    advance(i, u_h, omega, a, True)
                     ended = a.outputs[i, O.TERMINATED] != 0.0 or a.outputs[i, O.TRUNCATED] != 0.0
                     a.done[i] = 1 if ended else 0
                     if ended and mode == AUTORESET_SAME_STEP:
+                        write_bearings(i, i + 1, a)
                         copy_row(a.final_obs[i], a.obs[i])
                         copy_row(a.final_outputs[i], a.outputs[i])
                         copy_row(a.final_fstate[i], a.fstate[i])
                         a.status[i] = reset_episode(i, a)
                 gather_env(i, mode, a, r)
+            write_bearings(start, stop, a)
             fetch_add(counters, ranges, stop - start)
     begun = False
     if pooled:
@@ -838,6 +881,7 @@ def allocate(n_envs: int, n_obstacles: int, history_length: int, k_obs: int) -> 
         final_obs=np.zeros_like(obs),
         final_outputs=np.zeros_like(outputs),
         final_fstate=np.zeros_like(fstate),
+        bearings=np.zeros((3, k_obs + 1, n_envs)),
     )
 
 

@@ -228,7 +228,7 @@ class KernelState:
         if not math.isfinite(omega):
             raise ValueError(f"filter {self.filters[i]!r} returned omega={omega!r}: must be finite")
         self.write_filter_step(i, step)
-        K.advance(i, u_h, omega, self.arrays)
+        K.advance(i, u_h, omega, self.arrays, False)
 
     def new_returns(self) -> K.StepReturns:
         """Fresh arrays for the returns of one :meth:`step_all` (:data:`kernel.StepReturns`)."""
