@@ -229,11 +229,10 @@ def write_observation(i: int, a, defer_bearings: bool) -> None:
 @jit
 def write_bearings(start: int, stop: int, a) -> None:
     """The bearings of the observation rows of envs [start, stop) from their atan2 arguments in
-    ``a.bearings`` (:func:`write_observation`): the same float32 values as
-    :func:`atan2_float32`: the checked estimates of all the envs first, in one loop the compiler
-    vectorises (:func:`~shared_env.sim.bearing.estimate_bearings`), then ``math.atan2`` where
-    the check failed.
-    Rows whose bearings are already written get them again, unchanged."""
+    ``a.bearings`` (:func:`write_observation`), the same float32 values as
+    :func:`atan2_float32` gives: the checked estimates of all the envs first, in one loop the
+    compiler vectorises (:func:`~shared_env.sim.bearing.estimate_bearings`), then ``math.atan2``
+    where the check failed. Rows whose bearings are already written get them again, unchanged."""
     bearings = a.bearings
     for k in range(bearings.shape[1]):
         ys = bearings[0, k]
