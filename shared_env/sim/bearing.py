@@ -81,53 +81,48 @@ def atan2_estimate(y: float, x: float) -> float:
 
 @jit
 def in_estimate_range(y: float, x: float) -> bool:
-    """Whether |x| and |y| lie in (TINY, HUGE), where :func:`atan2_estimate` applies."""
-    return TINY < abs(x) < HUGE and TINY < abs(y) < HUGE
+    """Whether |x| and |y| lie in (TINY, HUGE), where :func:`atan2_estimate` applies (with ``&``
+    rather than ``and``, so that it adds no branch to a loop that vectorises)."""
+    ax = abs(x)
+    ay = abs(y)
+    return (ax > TINY) & (ax < HUGE) & (ay > TINY) & (ay < HUGE)
 
 
 @jit
-def checked_bearing(angle: float, y: float, x: float) -> float:
-    """Step 3 of the module docstring: the estimate ``angle`` of atan2(y, x) if it rounds to the
-    same float32 as ``math.atan2(y, x)`` (and y, x are in the estimate's range), else
-    ``math.atan2(y, x)`` itself."""
-    if not in_estimate_range(y, x):
-        return math.atan2(y, x)
+def rounds_alike(angle: float) -> bool:
+    """Step 3 of the module docstring: whether both ends of ``angle (1 +- MARGIN)`` round to the
+    same float32, so that an estimate ``angle`` rounds as libm's atan2 does."""
     margin = abs(angle) * MARGIN
-    if np.float32(angle - margin) != np.float32(angle + margin):
-        return math.atan2(y, x)
-    return angle
+    return np.float32(angle - margin) == np.float32(angle + margin)
 
 
 @jit
 def atan2_float32(y: float, x: float) -> float:
     """A double equal to ``math.atan2(y, x)`` after rounding to float32 (module docstring);
-    float32 arguments are widened to double first, as ``math.atan2`` does in Python."""
+    float32 arguments are widened to double first, as ``math.atan2`` does in Python. The scalar
+    form of :func:`estimate_bearings`, which the kernel uses."""
     # np.float64, not float(): numba keeps a float32 as float32 in float(), and would type a
     # rebound argument as the argument's own type.
     wide_y = np.float64(y)
     wide_x = np.float64(x)
     if not in_estimate_range(wide_y, wide_x):
         return math.atan2(wide_y, wide_x)
-    return checked_bearing(atan2_estimate(wide_y, wide_x), wide_y, wide_x)
+    angle = atan2_estimate(wide_y, wide_x)
+    return angle if rounds_alike(angle) else math.atan2(wide_y, wide_x)
 
 
 @jit
 def estimate_bearings(ys, xs, estimates) -> None:
-    """``estimates[i]``: :func:`atan2_estimate` of ``(ys[i], xs[i])`` where it passes the check
-    of :func:`checked_bearing`, else NaN (then ``math.atan2`` is to be called). Written without
-    branches or calls, and indexed from 0 (an index of unknown sign would need numba's
-    wraparound test), so that the compiler vectorises it: the estimates and checks of four
-    bearings cost less than one call of :func:`atan2_float32`. Inputs outside the estimate's
-    range are replaced by (1, 1) first, so no division by zero happens (nothing raises under
-    ``NUMBA_DISABLE_JIT``)."""
+    """``estimates[i]``: :func:`atan2_estimate` of ``(ys[i], xs[i])`` where the inputs are in
+    its range and it passes the check (:func:`rounds_alike`), else NaN (then ``math.atan2`` is
+    to be called). Written without branches or calls that stay calls (the helpers are inlined),
+    and indexed from 0 (an index of unknown sign would need numba's wraparound test), so that
+    the compiler vectorises it: the estimates and checks of four bearings cost less than one call
+    of :func:`atan2_float32`. Inputs outside the estimate's range are replaced by (1, 1) first,
+    so no division by zero happens (nothing raises under ``NUMBA_DISABLE_JIT``)."""
     for i in range(ys.shape[0]):
         y = ys[i]
         x = xs[i]
-        ay = abs(y)
-        ax = abs(x)
-        # & rather than `and`: no short-circuit branches in the loop
-        usable = (ax > TINY) & (ax < HUGE) & (ay > TINY) & (ay < HUGE)
+        usable = in_estimate_range(y, x)
         angle = atan2_estimate(y if usable else 1.0, x if usable else 1.0)
-        margin = abs(angle) * MARGIN
-        rounds_alike = np.float32(angle - margin) == np.float32(angle + margin)
-        estimates[i] = angle if usable & rounds_alike else math.nan
+        estimates[i] = angle if usable & rounds_alike(angle) else math.nan

@@ -49,7 +49,7 @@ from shared_env.model.dynamics import (
 )
 from shared_env.model.field import wrap_angle
 from shared_env.model.goal import MAX_DEGREE
-from shared_env.sim.bearing import atan2_float32, estimate_bearings
+from shared_env.sim.bearing import estimate_bearings
 from shared_env.sim.jit import fetch_add, jit, jit_entry
 from shared_env.sim.layout import (
     ABSENT_CLEARANCE,
@@ -163,13 +163,33 @@ def bearing_slot(k: int) -> int:
 
 
 @jit
+def write_bearings(start: int, stop: int, a) -> None:
+    """The bearings of the observation rows of envs [start, stop) from their atan2 arguments in
+    ``a.bearings`` (:func:`write_observation`), the same float32 values as
+    :func:`~shared_env.sim.bearing.atan2_float32` gives: the checked estimates of all the envs
+    first, in one loop the compiler vectorises (:func:`~shared_env.sim.bearing.estimate_bearings`),
+    then ``math.atan2`` where the check failed. Rows whose bearings are already written get them
+    again, unchanged."""
+    bearings = a.bearings
+    for k in range(bearings.shape[1]):
+        ys = bearings[0, k]
+        xs = bearings[1, k]
+        estimates = bearings[2, k]
+        estimate_bearings(ys[start:stop], xs[start:stop], estimates[start:stop])
+        slot = bearing_slot(k)
+        for i in range(start, stop):
+            angle = estimates[i]
+            a.obs[i, slot] = angle if angle == angle else math.atan2(ys[i], xs[i])
+
+
+@jit
 def write_observation(i: int, a, defer_bearings: bool) -> None:
     """Observation row i from the true pose (see the index table of SharedControlEnv).
 
-    The bearings are float32 values, so they come from :func:`atan2_float32`, which gives the
-    same float32 as ``math.atan2`` in half its time. Their atan2 arguments are kept in
-    ``a.bearings``; with ``defer_bearings`` the bearings are left to :func:`write_bearings`,
-    which computes those of a chunk of envs at once."""
+    The bearings are float32 values, so they come from :func:`write_bearings`, which gives the
+    same float32 as ``math.atan2`` in a fraction of its time. Their atan2 arguments are kept in
+    ``a.bearings``; with ``defer_bearings`` the bearings are left to a later
+    :func:`write_bearings` over a chunk of envs, else they are written at once."""
     fstate = a.fstate
     obstacles = a.obstacles
     scratch = a.scratch
@@ -222,27 +242,7 @@ def write_observation(i: int, a, defer_bearings: bool) -> None:
     row[tail] = min(OBS_LIMIT, max(-OBS_LIMIT, fstate[i, S.OMEGA]))
     row[tail + 1] = a.outputs[i, O.K_S]
     if not defer_bearings:
-        for k in range(k_obs + 1):
-            row[bearing_slot(k)] = atan2_float32(bearings[0, k, i], bearings[1, k, i])
-
-
-@jit
-def write_bearings(start: int, stop: int, a) -> None:
-    """The bearings of the observation rows of envs [start, stop) from their atan2 arguments in
-    ``a.bearings`` (:func:`write_observation`), the same float32 values as
-    :func:`atan2_float32` gives: the checked estimates of all the envs first, in one loop the
-    compiler vectorises (:func:`~shared_env.sim.bearing.estimate_bearings`), then ``math.atan2``
-    where the check failed. Rows whose bearings are already written get them again, unchanged."""
-    bearings = a.bearings
-    for k in range(bearings.shape[1]):
-        ys = bearings[0, k]
-        xs = bearings[1, k]
-        estimates = bearings[2, k]
-        estimate_bearings(ys[start:stop], xs[start:stop], estimates[start:stop])
-        slot = bearing_slot(k)
-        for i in range(start, stop):
-            angle = estimates[i]
-            a.obs[i, slot] = angle if angle == angle else math.atan2(ys[i], xs[i])
+        write_bearings(i, i + 1, a)
 
 
 @jit
