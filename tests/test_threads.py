@@ -366,6 +366,42 @@ def test_a_forked_child_steps_on_threads_of_its_own():
     assert np.array_equal(got, rollout(3 * T.CHUNK, False, "NextStep", steps=30)[-5])
 
 
+def _child_pools(queue):
+    queue.put((len(T._pools), T.step_pool(2).threads))
+
+
+def test_a_child_forked_while_the_pools_lock_is_held_makes_a_pool_of_its_own():
+    """The child forgets the parent's pools (their threads did not survive the fork) and gets a
+    lock of its own: the parent's was held at the fork, and a copy of it would never be freed."""
+    T.step_pool(2)  # the parent's pool exists
+    if "fork" not in multiprocessing.get_all_start_methods():
+        pytest.skip("no fork on this platform")
+    context = multiprocessing.get_context("fork")
+    queue = context.Queue()
+    with T._pools_lock:
+        child = context.Process(target=_child_pools, args=(queue,))
+        child.start()
+    try:
+        got = queue.get(timeout=60)
+    finally:
+        child.join(60)
+        if child.is_alive():
+            child.kill()
+    assert got == (0, 2) and child.exitcode == 0
+
+
+def test_the_step_done_flag_is_set_from_any_thread_and_setting_it_again_does_nothing():
+    done = T._Done()
+    setter = threading.Timer(0.05, done.set)
+    started = time.monotonic()
+    setter.start()
+    done.wait()  # returns once the other thread has set it
+    assert time.monotonic() - started >= 0.04
+    done.set()  # a second setter (the stepping thread and a worker both saw the last env)
+    done.set()
+    setter.join()
+
+
 def test_pools_need_two_threads_and_respect_numba_thread_count():
     with pytest.raises(ValueError, match="threads=1"):
         T.StepPool(1)

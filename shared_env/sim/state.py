@@ -278,7 +278,7 @@ class KernelState:
             entry = self.entry(
                 K.batch_chunks,
                 NO_SIGNAL,
-                new_counters(),
+                self._single_counters,
                 self.n_envs,
                 0,
                 actions,

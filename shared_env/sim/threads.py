@@ -21,6 +21,7 @@ stepping another env through it) runs on the calling thread instead.
 
 from __future__ import annotations
 
+import _thread
 import os
 import threading
 import time
@@ -91,6 +92,30 @@ def new_counters(ranges: int = 1) -> np.ndarray:
     return np.zeros(ranges + 1, dtype=np.int64)
 
 
+class _Done:
+    """A flag that one thread waits for, once, and any thread sets, any number of times: a lock
+    held from the start until the first :meth:`set`. A step makes one, and making a
+    ``threading.Event`` took 2.8 us (a condition variable and its lock) against 0.2 us."""
+
+    __slots__ = ("_lock",)
+
+    def __init__(self) -> None:
+        self._lock = _thread.allocate_lock()
+        self._lock.acquire()
+
+    def set(self) -> None:
+        """Set the flag (a lock may be released from any thread); setting it again does
+        nothing."""
+        try:  # noqa: SIM105 - contextlib.suppress would add 0.4 us to every step
+            self._lock.release()
+        except RuntimeError:  # already released: set before
+            pass
+
+    def wait(self) -> None:
+        """Block until the flag is set. Called at most once: it takes the lock and keeps it."""
+        self._lock.acquire()
+
+
 class _Job:
     """One batch step: the kernel call, its counters and a signal once every env is stepped."""
 
@@ -98,7 +123,7 @@ class _Job:
         self.call = call
         self.n_envs = n_envs
         self.counters = new_counters(ranges)
-        self.all_done = threading.Event()
+        self.all_done = _Done()
         self.error: BaseException | None = None
 
     def work(self, home: int, signal: np.ndarray = NO_SIGNAL) -> bool | None:
@@ -232,18 +257,26 @@ class StepPool:
 
 
 _pools: dict[int, StepPool] = {}
-_pools_pid = os.getpid()
 _pools_lock = threading.Lock()
+
+
+def _forget_pools() -> None:
+    """In a forked child: its threads did not survive the fork, so it makes pools of its own
+    (and a lock that no parent thread can have held at the fork)."""
+    global _pools_lock
+    _pools.clear()
+    _pools_lock = threading.Lock()
+
+
+os.register_at_fork(after_in_child=_forget_pools)
 
 
 def step_pool(threads: int) -> StepPool:
     """The process's pool of ``threads`` threads (made on first use; a forked child's own)."""
-    global _pools_pid
-    with _pools_lock:
-        if os.getpid() != _pools_pid:  # threads do not survive a fork
-            _pools.clear()
-            _pools_pid = os.getpid()
-        pool = _pools.get(threads)
-        if pool is None:
-            pool = _pools[threads] = StepPool(threads)
-        return pool
+    pool = _pools.get(threads)
+    if pool is None:
+        with _pools_lock:
+            pool = _pools.get(threads)
+            if pool is None:
+                pool = _pools[threads] = StepPool(threads)
+    return pool
