@@ -402,6 +402,15 @@ def test_the_step_done_flag_is_set_from_any_thread_and_setting_it_again_does_not
     setter.join()
 
 
+def test_a_step_reads_the_usable_cores_again_once_its_reading_is_a_refresh_old(monkeypatch):
+    monkeypatch.setattr(T, "usable_cores", lambda: 1)  # the affinity now allows one core
+    monkeypatch.setattr(T, "_cores_read", [2, time.monotonic()])  # two, read just now
+    assert T.step_threads() == min(2, numba.get_num_threads())
+    monkeypatch.setattr(T, "_cores_read", [2, time.monotonic() - T.CORES_REFRESH_S])
+    assert T.step_threads() == 1
+    assert T._cores_read[0] == 1
+
+
 def test_pools_need_two_threads_and_respect_numba_thread_count():
     with pytest.raises(ValueError, match="threads=1"):
         T.StepPool(1)

@@ -22,6 +22,7 @@ stepping another env through it) runs on the calling thread instead.
 from __future__ import annotations
 
 import _thread
+import math
 import os
 import threading
 import time
@@ -64,13 +65,31 @@ def usable_cores() -> int:
         return os.cpu_count() or 1
 
 
+#: Seconds for which parallel steps reuse the usable cores they read: reading the CPU affinity
+#: took 1-3 us, once per step. A change of the affinity (``taskset -p``,
+#: ``os.sched_setaffinity``) is seen within this time; until then a step may use a thread more
+#: or fewer than the cores allow, which changes its speed and not its results.
+CORES_REFRESH_S = 1.0
+
+#: The usable cores last read, and when (``time.monotonic``).
+_cores_read = [1, -math.inf]
+
+
+def step_cores() -> int:
+    """:func:`usable_cores`, read again once the last reading is CORES_REFRESH_S old."""
+    now = time.monotonic()
+    if now - _cores_read[1] >= CORES_REFRESH_S:
+        _cores_read[:] = [usable_cores(), now]
+    return _cores_read[0]
+
+
 def step_threads() -> int:
     """Threads a parallel batch step uses: numba's thread count (``NUMBA_NUM_THREADS``, or
-    ``numba.set_num_threads`` in this thread), at most the usable cores; 1 with the JIT
-    disabled (the pure-Python kernel is not thread-safe)."""
+    ``numba.set_num_threads`` in this thread), at most the usable cores (:func:`step_cores`); 1
+    with the JIT disabled (the pure-Python kernel is not thread-safe)."""
     if numba.config.DISABLE_JIT:
         return 1
-    return max(1, min(numba.get_num_threads(), usable_cores()))
+    return max(1, min(numba.get_num_threads(), step_cores()))
 
 
 @jit_entry
