@@ -9,11 +9,14 @@ For each filter: the single env through ``gymnasium.make`` (with its wrappers) b
 CartPole-v1, and the vector env (``gymnasium.make_vec(..., vectorization_mode=
 "vector_entry_point")``, default threading) beside gymnasium's CartPoleVectorEnv and, when the
 ``envpool`` package is importable, EnvPool's C++ CartPole-v1 (gymnasium API, as many threads as
-usable cores). Each row measures the envs back to back, ``--repeats`` times, and keeps the best
-of each: these machines are shared and noisy, so the ratio beside the neighbour is the figure to
-read. Two rate columns: env-steps per wall-clock second, and env-steps per CPU-second of the
-process (all its threads), the per-core figure. Actions are constant (0 for CartPole, straight
-ahead for SharedControl), so the envs reset as their episodes end, inside the timing.
+usable cores). These machines are shared and noisy, so the ratio beside the neighbour is the
+figure to read, and the envs of a row are timed interleaved: each repeat gives every env its
+``--seconds`` window in ``--slices`` slices, taken in turn (ours, then each neighbour, then ours
+again), so that a change of the machine's load falls on all of them alike. Each rate is the best
+of ``--repeats`` such runs. Two rate columns: env-steps per wall-clock second, and env-steps per
+CPU-second of the process (all its threads), the per-core figure. Actions are constant (0 for
+CartPole, straight ahead for SharedControl), so the envs reset as their episodes end, inside the
+timing.
 
 ``--busy`` starts ``python -c "while True: pass"`` pinned to the last usable core (the
 competing process) for the second half of each repeat and prints the quiet and busy figures of
@@ -51,18 +54,12 @@ def usable_cores() -> list[int]:
         return list(range(os.cpu_count() or 1))
 
 
-def timed(run_block: Callable[[], int], seconds: float) -> Rate:
-    """Calls ``run_block`` (returns the env-steps it made) for ``seconds``; the two rates."""
-    steps = 0
-    wall0, cpu0 = time.perf_counter(), time.process_time()
-    while time.perf_counter() - wall0 < seconds:
-        steps += run_block()
-    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
-    return steps / wall, steps / max(cpu, 1e-9)
+#: A prepared env's block of steps: makes a few steps and returns how many env-steps it made.
+Block = Callable[[], int]
 
 
-def single_rate(env: gym.Env, action, seconds: float) -> Rate:
-    """Steps per second of a single env (resets counted inside the timing)."""
+def single_block(env: gym.Env, action) -> Block:
+    """Blocks of 200 steps of a single env (resets counted inside the timing), warmed up."""
     env.reset(seed=0)
 
     def block() -> int:
@@ -73,11 +70,11 @@ def single_rate(env: gym.Env, action, seconds: float) -> Rate:
         return 200
 
     block()
-    return timed(block, seconds)
+    return block
 
 
-def vector_rate(env, actions, seconds: float) -> Rate:
-    """Env-steps per second of a vector env (autoreset inside the timing)."""
+def vector_block(env, actions) -> Block:
+    """One step of a vector env (autoreset inside the timing), warmed up with 20 steps."""
     env.reset(seed=0)
     for _ in range(20):
         env.step(actions)
@@ -86,7 +83,25 @@ def vector_rate(env, actions, seconds: float) -> Rate:
         env.step(actions)
         return env.num_envs
 
-    return timed(block, seconds)
+    return block
+
+
+def timed_interleaved(blocks: dict[str, Block], seconds: float, slices: int) -> dict[str, Rate]:
+    """Each block run for ``seconds`` in all, in ``slices`` slices taken in turn; the two rates
+    of each (env-steps per wall-clock second and per CPU-second of the process)."""
+    steps = dict.fromkeys(blocks, 0)
+    wall = dict.fromkeys(blocks, 0.0)
+    cpu = dict.fromkeys(blocks, 0.0)
+    for _ in range(slices):
+        for name, block in blocks.items():
+            made = 0
+            wall0, cpu0 = time.perf_counter(), time.process_time()
+            while time.perf_counter() - wall0 < seconds / slices:
+                made += block()
+            wall[name] += time.perf_counter() - wall0
+            cpu[name] += time.process_time() - cpu0
+            steps[name] += made
+    return {name: (steps[name] / wall[name], steps[name] / max(cpu[name], 1e-9)) for name in blocks}
 
 
 def envpool_maker() -> Callable[[int], object] | None:
@@ -119,18 +134,18 @@ def best(rates: list[Rate]) -> Rate:
     return max(r[0] for r in rates), max(r[1] for r in rates)
 
 
-def measure(cases: dict[str, Callable[[], Rate]], repeats: int) -> dict[str, Rate]:
-    """Runs every case back to back, ``repeats`` times; best rate of each."""
-    results: dict[str, list[Rate]] = {name: [] for name in cases}
-    for _ in range(repeats):
-        for name, case in cases.items():
-            results[name].append(case())
+def measure(blocks: dict[str, Block], args: argparse.Namespace) -> dict[str, Rate]:
+    """``args.repeats`` interleaved runs (:func:`timed_interleaved`); the best rate of each."""
+    results: dict[str, list[Rate]] = {name: [] for name in blocks}
+    for _ in range(args.repeats):
+        for name, rate in timed_interleaved(blocks, args.seconds, args.slices).items():
+            results[name].append(rate)
     return {name: best(rates) for name, rates in results.items()}
 
 
 def vector_cases(
-    n: int, scenario: str, filter_name: str, seconds: float, make_envpool, **kwargs
-) -> tuple[dict[str, Callable[[], Rate]], list]:
+    n: int, scenario: str, filter_name: str, make_envpool, **kwargs
+) -> tuple[dict[str, Block], list]:
     ours = gym.make_vec(
         shared_env.ENV_ID,
         num_envs=n,
@@ -140,29 +155,26 @@ def vector_cases(
         **kwargs,
     )
     cartpole = CartPoleVectorEnv(num_envs=n)
-    ours_actions = np.zeros((n, 1), dtype=np.float32)
-    cartpole_actions = np.zeros(n, dtype=np.int64)
-    cases = {
-        "ours": lambda: vector_rate(ours, ours_actions, seconds),
-        "CartPoleVectorEnv": lambda: vector_rate(cartpole, cartpole_actions, seconds),
+    blocks = {
+        "ours": vector_block(ours, np.zeros((n, 1), dtype=np.float32)),
+        "CartPoleVectorEnv": vector_block(cartpole, np.zeros(n, dtype=np.int64)),
     }
     envs = [ours, cartpole]
     if make_envpool is not None:
         pool = make_envpool(n)
-        pool_actions = np.zeros(n, dtype=np.int32)
-        cases["EnvPool CartPole-v1"] = lambda: vector_rate(pool, pool_actions, seconds)
+        blocks["EnvPool CartPole-v1"] = vector_block(pool, np.zeros(n, dtype=np.int32))
         envs.append(pool)
-    return cases, envs
+    return blocks, envs
 
 
-def single_cases(scenario: str, filter_name: str, seconds: float) -> dict:
+def single_cases(scenario: str, filter_name: str) -> tuple[dict[str, Block], list]:
     ours = gym.make(shared_env.ENV_ID, scenario=scenario, filter=filter_name)
     cartpole = gym.make("CartPole-v1")
-    straight = np.zeros(1, dtype=np.float32)
-    return {
-        "ours": lambda: single_rate(ours, straight, seconds),
-        "CartPole-v1": lambda: single_rate(cartpole, 0, seconds),
+    blocks = {
+        "ours": single_block(ours, np.zeros(1, dtype=np.float32)),
+        "CartPole-v1": single_block(cartpole, 0),
     }
+    return blocks, [ours, cartpole]
 
 
 def close_all(envs: list) -> None:
@@ -176,21 +188,21 @@ def speed_table(args: argparse.Namespace) -> list[Row]:
     make_envpool = envpool_maker()
     rows = []
     for filter_name in args.filters:
-        result = measure(single_cases(args.scenario, filter_name, args.seconds), args.repeats)
+        blocks, envs = single_cases(args.scenario, filter_name)
+        result = measure(blocks, args)
+        close_all(envs)
         ours = result.pop("ours")
         rows.append(Row(f"{filter_name}: single env", ours, result))
         for n in args.sizes:
-            cases, envs = vector_cases(n, args.scenario, filter_name, args.seconds, make_envpool)
-            result = measure(cases, args.repeats)
+            blocks, envs = vector_cases(n, args.scenario, filter_name, make_envpool)
+            result = measure(blocks, args)
             ours = result.pop("ours")
             rows.append(Row(f"{filter_name}: vector N={n}", ours, result))
             close_all(envs)
         for n in args.threading_sizes if filter_name == args.filters[0] else []:
             for parallel in (False, True):
-                cases, envs = vector_cases(
-                    n, args.scenario, filter_name, args.seconds, None, parallel=parallel
-                )
-                result = measure(cases, args.repeats)
+                blocks, envs = vector_cases(n, args.scenario, filter_name, None, parallel=parallel)
+                result = measure(blocks, args)
                 ours = result.pop("ours")
                 rows.append(Row(f"{filter_name}: vector N={n} parallel={parallel}", ours, result))
                 close_all(envs)
@@ -215,26 +227,23 @@ def busy_table(args: argparse.Namespace) -> list[dict]:
     core = usable_cores()[-1]
     filter_name = args.filters[0]
     rows = []
-    specs: list[tuple[str, Callable[[], tuple[dict, list]]]] = [
-        ("single env", lambda: (single_cases(args.scenario, filter_name, args.seconds), []))
+    specs: list[tuple[str, Callable[[], tuple[dict[str, Block], list]]]] = [
+        ("single env", lambda: single_cases(args.scenario, filter_name))
     ]
     for n in args.busy_sizes:
         specs.append(
-            (
-                f"vector N={n}",
-                lambda n=n: vector_cases(n, args.scenario, filter_name, args.seconds, None),
-            )
+            (f"vector N={n}", lambda n=n: vector_cases(n, args.scenario, filter_name, None))
         )
     for name, make in specs:
-        cases, envs = make()
-        quiet: dict[str, list[Rate]] = {key: [] for key in cases}
-        busy: dict[str, list[Rate]] = {key: [] for key in cases}
+        blocks, envs = make()
+        quiet: dict[str, list[Rate]] = {key: [] for key in blocks}
+        busy: dict[str, list[Rate]] = {key: [] for key in blocks}
         for _ in range(args.repeats):
-            for key, case in cases.items():
-                quiet[key].append(case())
+            for key, rate in timed_interleaved(blocks, args.seconds, args.slices).items():
+                quiet[key].append(rate)
             with competing_process(core):
-                for key, case in cases.items():
-                    busy[key].append(case())
+                for key, rate in timed_interleaved(blocks, args.seconds, args.slices).items():
+                    busy[key].append(rate)
         close_all(envs)
         rows.append(
             {
@@ -271,7 +280,10 @@ def main(argv: list[str] | None = None) -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--seconds", type=float, default=1.0, help="timing window per run")
-    parser.add_argument("--repeats", type=int, default=3, help="back-to-back runs (best kept)")
+    parser.add_argument("--repeats", type=int, default=3, help="runs of each row (best kept)")
+    parser.add_argument(
+        "--slices", type=int, default=10, help="slices of each window, interleaved across envs"
+    )
     parser.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 8192])
     parser.add_argument("--filters", nargs="+", default=["harmonic", "none", "cbf"])
     parser.add_argument(

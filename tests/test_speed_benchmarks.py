@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,6 +41,27 @@ def test_step_speed_table_and_busy_mode(tmp_path, capsys):
         "none: single env",
         "none: vector N=4",
     ]
+
+
+def test_step_speed_times_the_envs_of_a_row_in_turn():
+    """The envs of a row share the machine's phases: their slices alternate."""
+    step_speed = load_benchmark("step_speed")
+    calls: list[str] = []
+
+    def block(name: str, steps: int):
+        def run() -> int:
+            calls.append(name)
+            time.sleep(0.001)
+            return steps
+
+        return run
+
+    rates = step_speed.timed_interleaved(
+        {"ours": block("ours", 10), "neighbour": block("neighbour", 1)}, 0.06, 3
+    )
+    runs = [name for k, name in enumerate(calls) if k == 0 or calls[k - 1] != name]
+    assert runs == ["ours", "neighbour"] * 3
+    assert 5.0 < rates["ours"][0] / rates["neighbour"][0] < 20.0  # 10 env-steps a block against 1
 
 
 def test_compare_revisions_merges_best_rates(capsys):
