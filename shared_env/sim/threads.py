@@ -124,10 +124,13 @@ class _Done:
 
     def set(self) -> None:
         """Set the flag (a lock may be released from any thread); setting it again does
-        nothing."""
+        nothing. The worker sets it again at the start of the next step, so that case is
+        checked first: raising and catching the error took 1-1.5 us."""
+        if not self._lock.locked():
+            return
         try:  # noqa: SIM105 - contextlib.suppress would add 0.4 us to every step
             self._lock.release()
-        except RuntimeError:  # already released: set before
+        except RuntimeError:  # released by another thread since the check
             pass
 
     def wait(self) -> None:
