@@ -89,7 +89,8 @@ class KernelState:
         self._params = make_params(config, safety_filter if self.compiled else None)
         self.max_obstacles = max(scenario.max_obstacles, 1)
         self._allocate()
-        #: The action and counters of :meth:`step_one`'s batch call over one env.
+        #: The action and counters of :meth:`step_one`'s batch call over one env (the counters
+        #: also stand for their type when a batch step looks up its compiled entry).
         self._single_action = np.zeros(1)
         self._single_counters = new_counters()
         self._single_step: Any = None
