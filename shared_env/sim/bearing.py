@@ -97,32 +97,36 @@ def rounds_alike(angle: float) -> bool:
 
 
 @jit
+def checked_estimate(y: float, x: float) -> float:
+    """:func:`atan2_estimate` of ``(y, x)`` where the inputs are in its range and it passes the
+    check (:func:`rounds_alike`), else NaN: ``math.atan2`` is then to be called. Without
+    branches (``&``, and selects the compiler turns into blends), so that a loop of it
+    vectorises; inputs outside the estimate's range are replaced by (1, 1) first, so no division
+    by zero happens (nothing raises under ``NUMBA_DISABLE_JIT``)."""
+    usable = in_estimate_range(y, x)
+    angle = atan2_estimate(y if usable else 1.0, x if usable else 1.0)
+    return angle if usable & rounds_alike(angle) else math.nan
+
+
+@jit
 def atan2_float32(y: float, x: float) -> float:
     """A double equal to ``math.atan2(y, x)`` after rounding to float32 (module docstring);
-    float32 arguments are widened to double first, as ``math.atan2`` does in Python. The scalar
-    form of :func:`estimate_bearings`, which the kernel uses."""
+    float32 arguments are widened to double first, as ``math.atan2`` does in Python. One
+    bearing as the kernel's chunked path computes it (:func:`estimate_bearings`, then
+    ``math.atan2`` where it gave NaN)."""
     # np.float64, not float(): numba keeps a float32 as float32 in float(), and would type a
     # rebound argument as the argument's own type.
     wide_y = np.float64(y)
     wide_x = np.float64(x)
-    if not in_estimate_range(wide_y, wide_x):
-        return math.atan2(wide_y, wide_x)
-    angle = atan2_estimate(wide_y, wide_x)
-    return angle if rounds_alike(angle) else math.atan2(wide_y, wide_x)
+    angle = checked_estimate(wide_y, wide_x)
+    return angle if angle == angle else math.atan2(wide_y, wide_x)
 
 
 @jit
 def estimate_bearings(ys, xs, estimates) -> None:
-    """``estimates[i]``: :func:`atan2_estimate` of ``(ys[i], xs[i])`` where the inputs are in
-    its range and it passes the check (:func:`rounds_alike`), else NaN (then ``math.atan2`` is
-    to be called). Written without branches or calls that stay calls (the helpers are inlined),
-    and indexed from 0 (an index of unknown sign would need numba's wraparound test), so that
-    the compiler vectorises it: the estimates and checks of four bearings cost less than one call
-    of :func:`atan2_float32`. Inputs outside the estimate's range are replaced by (1, 1) first,
-    so no division by zero happens (nothing raises under ``NUMBA_DISABLE_JIT``)."""
+    """``estimates[i]``: :func:`checked_estimate` of ``(ys[i], xs[i])``. Written without
+    branches or calls that stay calls (the helpers are inlined), and indexed from 0 (an index of
+    unknown sign would need numba's wraparound test), so that the compiler vectorises it: the
+    estimates and checks of four bearings cost less than one call of :func:`atan2_float32`."""
     for i in range(ys.shape[0]):
-        y = ys[i]
-        x = xs[i]
-        usable = in_estimate_range(y, x)
-        angle = atan2_estimate(y if usable else 1.0, x if usable else 1.0)
-        estimates[i] = angle if usable & rounds_alike(angle) else math.nan
+        estimates[i] = checked_estimate(ys[i], xs[i])
