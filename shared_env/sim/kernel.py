@@ -182,17 +182,82 @@ def write_bearings(start: int, stop: int, a) -> None:
             a.obs[i, slot] = angle if angle == angle else math.atan2(ys[i], xs[i])
 
 
+#: The observation lists the episode's obstacles nearest first; when it lists them all (at most
+#: K_OBS, and at most ORDER_SLOTS of them), their order is kept between steps in
+#: ``istate[i, I.OBS_ORDER]``, ORDER_BITS bits an obstacle (:func:`kept_order`).
+ORDER_BITS = 8
+ORDER_SLOTS = 8
+ORDER_MASK = (1 << ORDER_BITS) - 1
+
+
+@jit
+def obstacle_clearance(i: int, j: int, a) -> float:
+    """Clearance d - r_o of obstacle j from env i's true pose (distances in ``a.scratch``)."""
+    return a.scratch[i, D_TRUE, j] - a.obstacles[i, j, OB_RO]
+
+
+@jit
+def kept_order(i: int, n: int, a) -> bool:
+    """Whether the order kept in ``istate[i, I.OBS_ORDER]`` is the order the selection of
+    :func:`write_observation` gives all n obstacles now: each index below n, each clearance
+    below inf (NaN and +inf are never listed), and the (clearance, index) pairs strictly
+    increasing, which also makes the n indices distinct. Obstacles move in and out of each
+    other's order rarely, so this check of n - 1 comparisons usually replaces the selection,
+    whose branches a CPU cannot predict (they depend on each env's geometry); any value of the
+    column, stale or never written, is either verified this way or rejected."""
+    packed = a.istate[i, I.OBS_ORDER]
+    holds = True
+    previous = -math.inf
+    previous_j = -1
+    for s in range(n):
+        j = (packed >> (ORDER_BITS * s)) & ORDER_MASK
+        inside = j < n
+        j = j if inside else 0
+        c = obstacle_clearance(i, j, a)
+        after = (c > previous) | ((c == previous) & (j > previous_j))
+        holds = holds & inside & (c < math.inf) & after
+        previous = c
+        previous_j = j
+    return holds
+
+
+@jit
+def write_obstacle_slot(
+    i: int, k: int, j: int, c: float, x: float, y: float, cos_t: float, sin_t: float, a
+) -> None:
+    """Observation slot k of env i for obstacle j (clearance c), or an absent obstacle
+    (j = -1); its bearing's atan2 arguments go to ``a.bearings`` (:func:`write_bearings`)."""
+    row = a.obs[i]
+    base = OBS_HEAD + OBS_PER_OBSTACLE * k
+    if j < 0:
+        # atan2(0, 0) = 0: the bearing an absent obstacle reports
+        row[base] = ABSENT_CLEARANCE
+        a.bearings[0, k + 1, i] = 0.0
+        a.bearings[1, k + 1, i] = 0.0
+        row[base + 2] = 0.0
+    else:
+        ox = a.obstacles[i, j, OB_X] - x
+        oy = a.obstacles[i, j, OB_Y] - y
+        row[base] = min(OBS_LIMIT, c)
+        a.bearings[0, k + 1, i] = cos_t * oy - sin_t * ox
+        a.bearings[1, k + 1, i] = cos_t * ox + sin_t * oy
+        row[base + 2] = a.obstacles[i, j, OB_RO]
+
+
 @jit
 def write_observation(i: int, a, defer_bearings: bool) -> None:
     """Observation row i from the true pose (see the index table of SharedControlEnv).
+
+    The K = ``P.K_OBS`` slots list the obstacles by clearance, nearest first, ties to the lower
+    index, then absent obstacles; an obstacle whose clearance is NaN or +inf is not listed.
+    When all n obstacles are listed (n <= K, n <= ORDER_SLOTS), the previous step's order is
+    reused where :func:`kept_order` verifies it, else the selection runs and keeps its order.
 
     The bearings are float32 values, so they come from :func:`write_bearings`, which gives the
     same float32 as ``math.atan2`` in a fraction of its time. Their atan2 arguments are kept in
     ``a.bearings``; with ``defer_bearings`` the bearings are left to a later
     :func:`write_bearings` over a chunk of envs, else they are written at once."""
     fstate = a.fstate
-    obstacles = a.obstacles
-    scratch = a.scratch
     bearings = a.bearings
     x = fstate[i, S.X]
     y = fstate[i, S.Y]
@@ -211,33 +276,36 @@ def write_observation(i: int, a, defer_bearings: bool) -> None:
     bearings[1, 0, i] = cos_t * dx + sin_t * dy
     n = a.istate[i, I.N_OBSTACLES]
     k_obs = int(a.params[P.K_OBS])
-    previous = -math.inf
-    previous_j = -1
-    for k in range(k_obs):
-        chosen = -1
-        chosen_c = math.inf
-        for j in range(n):
-            c = scratch[i, D_TRUE, j] - obstacles[i, j, OB_RO]
-            after = c > previous or (c == previous and j > previous_j)
-            if after and (c < chosen_c or (c == chosen_c and j < chosen)):
-                chosen = j
-                chosen_c = c
-        base = OBS_HEAD + OBS_PER_OBSTACLE * k
-        if chosen < 0:
-            # atan2(0, 0) = 0: the bearing an absent obstacle reports
-            row[base] = ABSENT_CLEARANCE
-            bearings[0, k + 1, i] = 0.0
-            bearings[1, k + 1, i] = 0.0
-            row[base + 2] = 0.0
-        else:
-            ox = obstacles[i, chosen, OB_X] - x
-            oy = obstacles[i, chosen, OB_Y] - y
-            row[base] = min(OBS_LIMIT, chosen_c)
-            bearings[0, k + 1, i] = cos_t * oy - sin_t * ox
-            bearings[1, k + 1, i] = cos_t * ox + sin_t * oy
-            row[base + 2] = obstacles[i, chosen, OB_RO]
-            previous = chosen_c
-            previous_j = chosen
+    keeps = n <= k_obs and n <= ORDER_SLOTS
+    if keeps and kept_order(i, n, a):
+        packed = a.istate[i, I.OBS_ORDER]
+        for k in range(n):
+            j = (packed >> (ORDER_BITS * k)) & ORDER_MASK
+            write_obstacle_slot(i, k, j, obstacle_clearance(i, j, a), x, y, cos_t, sin_t, a)
+        for k in range(n, k_obs):
+            write_obstacle_slot(i, k, -1, 0.0, x, y, cos_t, sin_t, a)
+    else:
+        # The selection: slot k takes the least (clearance, index) after slot k - 1's.
+        packed = 0
+        previous = -math.inf
+        previous_j = -1
+        for k in range(k_obs):
+            chosen = -1
+            chosen_c = math.inf
+            for j in range(n):
+                c = obstacle_clearance(i, j, a)
+                after = c > previous or (c == previous and j > previous_j)
+                if after and (c < chosen_c or (c == chosen_c and j < chosen)):
+                    chosen = j
+                    chosen_c = c
+            write_obstacle_slot(i, k, chosen, chosen_c, x, y, cos_t, sin_t, a)
+            if chosen >= 0:
+                previous = chosen_c
+                previous_j = chosen
+                if keeps:  # then k < n <= ORDER_SLOTS
+                    packed |= chosen << (ORDER_BITS * k)
+        if keeps:
+            a.istate[i, I.OBS_ORDER] = packed
     tail = OBS_HEAD + OBS_PER_OBSTACLE * k_obs
     row[tail] = min(OBS_LIMIT, max(-OBS_LIMIT, fstate[i, S.OMEGA]))
     row[tail + 1] = a.outputs[i, O.K_S]

@@ -147,6 +147,7 @@ INT_STATE: tuple[Slot, ...] = (
     Slot("N_OBSTACLES", "obstacles of the episode"),
     Slot("GOAL_EVENTS", "goal points generated in the episode"),
     Slot("ESCAPE_SIDE", "side (+1 left, -1 right, 0 none) latched in the singular-line band"),
+    Slot("OBS_ORDER", "the observation's obstacle order last written, packed (kernel.kept_order)"),
 )
 
 #: Episode specification of each env (written by :meth:`shared_env.scenarios.Scenario.write_spec`).
