@@ -8,6 +8,8 @@ import pytest
 
 import shared_env
 from shared_env import ConfigError, Obstacle, Scenario, SharedControlEnv, SharedControlVectorEnv
+from shared_env.model.allocation import OB_RO
+from shared_env.sim.layout import P
 
 QUIET = {"guarantees": "ignore"}
 #: Open field: driving straight neither collides, succeeds nor leaves it for thousands of steps.
@@ -183,3 +185,28 @@ def test_sb3_vec_video_recorder_over_single_envs(tmp_path):
         envs.step(np.zeros((1, 1)))
     envs.close()
     assert [p.suffix for p in folder.glob("*.mp4")] == [".mp4"]
+
+
+def test_a_step_whose_arc_grazes_an_obstacle_between_clear_end_points_collides():
+    """The clearance along a step is the arc's own (the exact distance, not the end points'):
+    the robot drives straight past an obstacle so that its path cuts 20 um into it at the
+    middle of a step whose two end points are both clear (by about 36 um)."""
+    probe = SharedControlEnv(scenario=INTO_OBSTACLE, filter="none", config=QUIET)
+    probe.reset(seed=0)
+    a = probe.state.arrays
+    radius = float(a.obstacles[0, 0, OB_RO])  # the robot radius included
+    step = float(a.params[P.V] * a.params[P.DT])
+    depth = 2e-5
+    start_x = 3.0 - step / 2 - 100 * step
+    graze = Scenario(
+        "graze",
+        obstacles=(Obstacle(3.0, 2.0),),
+        bounds=(0.0, 8.0, 0.0, 4.0),
+        start=(start_x, 2.0 - (radius - depth), 0.0),
+        target=(7.0, 3.5),
+    )
+    infos = run_to_end(SharedControlEnv(scenario=graze, filter="none", config=QUIET))
+    last = infos[-1]
+    assert len(infos) == 101 and last["collision"]
+    assert last["step_clearance"] == pytest.approx(-depth, abs=1e-9)
+    assert last["clearance"] > 3e-5 and infos[-2]["clearance"] > 3e-5

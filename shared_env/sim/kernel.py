@@ -85,7 +85,8 @@ from shared_env.sim.layout import (
 #: * ``fstate`` (N, N_FSTATE), ``istate`` (N, N_ISTATE): float and int state (``S``, ``I``)
 #: * ``obstacles`` (N, n_max, 5): the episode's obstacles (``OB_*`` columns, radii inflated)
 #: * ``history`` (N, m, 3): the goal-point memory ring (x, y, t; Sec. 3.3)
-#: * ``scratch`` (N, 2, n_max): centre distances from the true and the measured pose
+#: * ``scratch`` (N, 3, n_max): centre distances from the true and the measured pose, and from
+#:   the arc of the last step (:func:`advance`)
 #: * ``work`` (N, 2, ...): the goal-point fit's normal equations
 #: * ``rng`` (N,) uint64: each env's random stream
 #: * ``outputs`` (N, N_OUTPUTS): the step's outputs (``O``); ``obs`` (N, d) float32
@@ -139,9 +140,11 @@ AUTORESET_NEXT_STEP = 0
 AUTORESET_SAME_STEP = 1
 NO_AUTORESET = 2
 
-#: Rows of the distance scratch: to each centre from the true pose and from the measured pose.
+#: Rows of the distance scratch: to each centre from the true pose and from the measured pose,
+#: and the least distance to it along the step's arc.
 D_TRUE = 0
 D_MEASURED = 1
+D_ARC = 2
 
 
 @jit
@@ -589,7 +592,10 @@ def advance(i: int, u_h: float, omega_command: float, a, defer_bearings: bool) -
 
     The clearance along the arc is computed exactly (:func:`arc_min_distance`) for every obstacle
     whose boundary lies within two step lengths of the arc's end points, which includes every
-    possible collision; farther away the smaller end-point value is used.
+    possible collision; farther away the smaller end-point value is used. The exact distances
+    are computed in a loop of their own, run only when some obstacle is that near: inlined into
+    the loop over the obstacles, their code (four libm calls) made that loop three times slower
+    even though it almost never ran.
     """
     fstate = a.fstate
     istate = a.istate
@@ -619,20 +625,27 @@ def advance(i: int, u_h: float, omega_command: float, a, defer_bearings: bool) -
     arc_clearance = math.inf
     arc_center = math.inf
     clearance = math.inf
+    near = False
     for j in range(n):
-        cx = obstacles[i, j, OB_X]
-        cy = obstacles[i, j, OB_Y]
         r_o = obstacles[i, j, OB_RO]
-        dx = x - cx
-        dy = y - cy
+        dx = x - obstacles[i, j, OB_X]
+        dy = y - obstacles[i, j, OB_Y]
         d_end = math.sqrt(dx * dx + dy * dy)
         d_min = min(scratch[i, D_TRUE, j], d_end)
-        if d_min - r_o < reach:
-            d_min = arc_min_distance(x0, y0, theta0, v, omega, dt, cx, cy)
+        near = near | (d_min - r_o < reach)
+        scratch[i, D_ARC, j] = d_min
         scratch[i, D_TRUE, j] = d_end
-        arc_center = min(arc_center, d_min)
-        arc_clearance = min(arc_clearance, d_min - r_o)
         clearance = min(clearance, d_end - r_o)
+    if near:
+        for j in range(n):
+            if scratch[i, D_ARC, j] - obstacles[i, j, OB_RO] < reach:
+                scratch[i, D_ARC, j] = arc_min_distance(
+                    x0, y0, theta0, v, omega, dt, obstacles[i, j, OB_X], obstacles[i, j, OB_Y]
+                )
+    for j in range(n):
+        d_min = scratch[i, D_ARC, j]
+        arc_center = min(arc_center, d_min)
+        arc_clearance = min(arc_clearance, d_min - obstacles[i, j, OB_RO])
     fstate[i, S.X] = x
     fstate[i, S.Y] = y
     fstate[i, S.THETA] = theta
@@ -936,7 +949,7 @@ def allocate(n_envs: int, n_obstacles: int, history_length: int, k_obs: int) -> 
         istate=np.zeros((n_envs, N_ISTATE), dtype=np.int64),
         obstacles=np.zeros((n_envs, n_obstacles, OB_COLUMNS)),
         history=np.zeros((n_envs, history_length, 3)),
-        scratch=np.zeros((n_envs, 2, n_obstacles)),
+        scratch=np.zeros((n_envs, 3, n_obstacles)),
         work=np.zeros((n_envs, 2, MAX_DEGREE + 1, MAX_DEGREE + 2)),
         rng=np.zeros(n_envs, dtype=np.uint64),
         outputs=outputs,
