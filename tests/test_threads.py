@@ -411,6 +411,30 @@ def test_a_step_reads_the_usable_cores_again_once_its_reading_is_a_refresh_old(m
     assert T._cores_read[0] == 1
 
 
+def test_numba_threads_reads_what_numba_reports_and_follows_set_num_threads():
+    """Read from numba's threading layer directly, the count is numba's own, in each thread."""
+    assert T.numba_threads() == numba.get_num_threads()
+    assert numba.np.ufunc.parallel._is_initialized  # the direct read was the one tested
+    before = numba.get_num_threads()
+    seen = []
+
+    def one_thread() -> None:
+        numba.set_num_threads(1)  # for this thread only
+        seen.append((T.numba_threads(), numba.get_num_threads()))
+
+    thread = threading.Thread(target=one_thread)
+    thread.start()
+    thread.join()
+    assert seen == [(1, 1)]
+    assert T.numba_threads() == numba.get_num_threads() == before
+
+
+def test_numba_threads_asks_numba_before_its_threading_layer_runs(monkeypatch):
+    monkeypatch.setattr(T._numba_parallel, "_is_initialized", False)
+    monkeypatch.setattr(T.numba, "get_num_threads", lambda: 7)
+    assert T.numba_threads() == 7
+
+
 def test_pools_need_two_threads_and_respect_numba_thread_count():
     with pytest.raises(ValueError, match="threads=1"):
         T.StepPool(1)

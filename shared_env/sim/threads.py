@@ -83,13 +83,35 @@ def step_cores() -> int:
     return _cores_read[0]
 
 
+try:
+    from numba.np.ufunc import parallel as _numba_parallel
+except ImportError:  # pragma: no cover - a numba without it
+    _numba_parallel = None
+
+
+def numba_threads() -> int:
+    """``numba.get_num_threads()``: this thread's ``numba.set_num_threads`` setting, else
+    ``NUMBA_NUM_THREADS``. Once numba's threading layer runs, it is read from the layer directly:
+    ``get_num_threads`` first takes two locks to see whether the layer must be started, which
+    took about 1 us, 2-3 us inside a step. Before that, and with a numba whose module lacks
+    these names, the public function is called."""
+    layer = _numba_parallel
+    if layer is not None and getattr(layer, "_is_initialized", False):
+        read = getattr(layer, "_get_num_threads", None)
+        if read is not None:
+            count = int(read())
+            if count > 0:
+                return count
+    return numba.get_num_threads()
+
+
 def step_threads() -> int:
-    """Threads a parallel batch step uses: numba's thread count (``NUMBA_NUM_THREADS``, or
-    ``numba.set_num_threads`` in this thread), at most the usable cores (:func:`step_cores`); 1
-    with the JIT disabled (the pure-Python kernel is not thread-safe)."""
+    """Threads a parallel batch step uses: numba's thread count (:func:`numba_threads`), at most
+    the usable cores (:func:`step_cores`); 1 with the JIT disabled (the pure-Python kernel is
+    not thread-safe)."""
     if numba.config.DISABLE_JIT:
         return 1
-    return max(1, min(numba.get_num_threads(), step_cores()))
+    return max(1, min(numba_threads(), step_cores()))
 
 
 @jit_entry
