@@ -62,18 +62,59 @@ def allocation_weight(k_s_paper: float, zone: int, params) -> float:
 
 
 @jit
-def field_heading(px, py, cos_t, sin_t, v, gx, gy, obstacles, n_obstacles, active, superpose):
+def goal_geometry(i: int, active: int, gx: float, gy: float, a):
+    """(q, u_x, u_y) for the active obstacle and the goal point g: its charge
+    q = r_o / (r_o + D) of Eq. (4), D = |c - g|, and the unit vector from g to its centre c (the
+    singular line's direction, :func:`singular_line_offset`).
+
+    They change only when the goal point or the active obstacle does, so they are kept in env
+    i's state (``S.FIELD_*``) with the goal and the obstacle they were computed for, and
+    computed again when either differs; the same operations give the same values, so the
+    results are those of computing them every step. A NaN goal is never equal to itself: its
+    values are computed each time (they are NaN)."""
+    fstate = a.fstate
+    istate = a.istate
+    kept = (
+        istate[i, I.FIELD_OBSTACLE] == active
+        and fstate[i, S.FIELD_GOAL_X] == gx
+        and fstate[i, S.FIELD_GOAL_Y] == gy
+    )
+    if not kept:
+        cx = a.obstacles[i, active, OB_X]
+        cy = a.obstacles[i, active, OB_Y]
+        fstate[i, S.FIELD_CHARGE] = obstacle_charge(
+            a.obstacles[i, active, OB_RO], math.hypot(cx - gx, cy - gy)
+        )
+        ux = cx - gx
+        uy = cy - gy
+        norm = math.sqrt(ux * ux + uy * uy)
+        fstate[i, S.FIELD_UX] = ux / norm
+        fstate[i, S.FIELD_UY] = uy / norm
+        fstate[i, S.FIELD_GOAL_X] = gx
+        fstate[i, S.FIELD_GOAL_Y] = gy
+        istate[i, I.FIELD_OBSTACLE] = active
+    return fstate[i, S.FIELD_CHARGE], fstate[i, S.FIELD_UX], fstate[i, S.FIELD_UY]
+
+
+@jit
+def field_heading(
+    px, py, cos_t, sin_t, v, gx, gy, obstacles, n_obstacles, active, superpose, active_charge
+):
     """theta_d and theta_d_dot (Eq. 4, 8) at p for the active obstacle's field, or all fields
     superposed.
 
-    ``cos_t``, ``sin_t``: cosine and sine of the measured heading (for Eq. 8).
+    ``cos_t``, ``sin_t``: cosine and sine of the measured heading (for Eq. 8);
+    ``active_charge``: the active obstacle's charge (:func:`goal_geometry`).
     """
     fx, fy, jxx, jxy, jyy = sink_terms(px, py, gx, gy)
     for j in range(n_obstacles):
         if j == active or superpose:
             cx = obstacles[j, OB_X]
             cy = obstacles[j, OB_Y]
-            q = obstacle_charge(obstacles[j, OB_RO], math.hypot(cx - gx, cy - gy))
+            if j == active:
+                q = active_charge
+            else:
+                q = obstacle_charge(obstacles[j, OB_RO], math.hypot(cx - gx, cy - gy))
             sx, sy, sxx, sxy, syy = source_terms(px, py, cx, cy, q)
             fx += sx
             fy += sy
@@ -85,18 +126,14 @@ def field_heading(px, py, cos_t, sin_t, v, gx, gy, obstacles, n_obstacles, activ
 
 
 @jit
-def singular_line_offset(px, py, gx, gy, cx, cy):
+def singular_line_offset(px, py, cx, cy, ux, uy):
     """(beyond, e): whether p lies beyond the centre c as seen from the goal g, and its signed
-    offset e from the singular line through g and c (positive to the left of g -> c).
+    offset e from the singular line through g and c (positive to the left of g -> c); (ux, uy)
+    is the unit vector from g to c (:func:`goal_geometry`).
 
     Beyond c, the line is the stable manifold of the field's saddle (which lies on the obstacle
     boundary): a robot that tracks theta_d on it drives into the saddle (Sec. 3.2).
     """
-    ux = cx - gx
-    uy = cy - gy
-    norm = math.sqrt(ux * ux + uy * uy)
-    ux /= norm
-    uy /= norm
     rx = px - cx
     ry = py - cy
     return rx * ux + ry * uy > 0.0, rx * -uy + ry * ux
@@ -187,6 +224,7 @@ def step(i: int, u_h: float, a, distances) -> float:
         return guarded(i, u_h, a, distances)
     gx = fstate[i, S.GOAL_X]
     gy = fstate[i, S.GOAL_Y]
+    charge, line_x, line_y = goal_geometry(i, active, gx, gy, a)
     theta_d, theta_d_dot = field_heading(
         px,
         py,
@@ -199,10 +237,11 @@ def step(i: int, u_h: float, a, distances) -> float:
         n,
         active,
         params[SUPERPOSE] > 0.0,
+        charge,
     )
     if k_s > 0.0 and params[P.SINGULAR_OFFSET] > 0.0:
         beyond, offset = singular_line_offset(
-            px, py, gx, gy, obstacles[active, OB_X], obstacles[active, OB_Y]
+            px, py, obstacles[active, OB_X], obstacles[active, OB_Y], line_x, line_y
         )
         side = escape_side(i, beyond, offset, params[P.BAND], istate)
         if side != 0:

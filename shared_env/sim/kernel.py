@@ -468,6 +468,7 @@ def reset_env(i: int, a) -> None:
     istate[i, I.HIST_COUNT] = 0
     istate[i, I.HIST_HEAD] = 0
     istate[i, I.GOAL_EVENTS] = 0
+    istate[i, I.FIELD_OBSTACLE] = -1
     x = fstate[i, S.X]
     y = fstate[i, S.Y]
     n = istate[i, I.N_OBSTACLES]
@@ -943,10 +944,12 @@ def allocate(n_envs: int, n_obstacles: int, history_length: int, k_obs: int) -> 
     obs = np.zeros((n_envs, observation_size(k_obs)), dtype=np.float32)
     outputs = np.zeros((n_envs, N_OUTPUTS))
     fstate = np.zeros((n_envs, N_FSTATE))
+    istate = np.zeros((n_envs, N_ISTATE), dtype=np.int64)
+    istate[:, I.FIELD_OBSTACLE] = -1
     return KernelArrays(
         params=np.zeros(N_PARAMS),
         fstate=fstate,
-        istate=np.zeros((n_envs, N_ISTATE), dtype=np.int64),
+        istate=istate,
         obstacles=np.zeros((n_envs, n_obstacles, OB_COLUMNS)),
         history=np.zeros((n_envs, history_length, 3)),
         scratch=np.zeros((n_envs, 3, n_obstacles)),

@@ -136,6 +136,11 @@ FLOAT_STATE: tuple[Slot, ...] = (
     Slot("MEAS_THETA", "measured heading"),
     Slot("COS", "cos(theta) of the true heading"),
     Slot("SIN", "sin(theta) of the true heading"),
+    Slot("FIELD_GOAL_X", "goal point the FIELD_* values were computed for, x"),
+    Slot("FIELD_GOAL_Y", "goal point the FIELD_* values were computed for, y"),
+    Slot("FIELD_CHARGE", "charge q of the active obstacle for that goal (Eq. 4)"),
+    Slot("FIELD_UX", "unit vector from that goal to the active obstacle's centre, x"),
+    Slot("FIELD_UY", "unit vector from that goal to the active obstacle's centre, y"),
 )
 
 #: Integer state of each env.
@@ -148,6 +153,7 @@ INT_STATE: tuple[Slot, ...] = (
     Slot("GOAL_EVENTS", "goal points generated in the episode"),
     Slot("ESCAPE_SIDE", "side (+1 left, -1 right, 0 none) latched in the singular-line band"),
     Slot("OBS_ORDER", "the observation's obstacle order last written, packed (kernel.kept_order)"),
+    Slot("FIELD_OBSTACLE", "obstacle the FIELD_* values were computed for, -1 if none"),
 )
 
 #: Episode specification of each env (written by :meth:`shared_env.scenarios.Scenario.write_spec`).
