@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from shared_env.model.field import (
     desired_heading,
     field_and_jacobian,
+    goal_charge,
     heading_from_field,
     heading_rate,
     obstacle_charge,
@@ -135,6 +136,8 @@ def test_field_never_points_into_the_obstacle(goal_distance, angle, r_o):
 
 def test_charge_of_eq_4():
     assert obstacle_charge(0.37, 1.63) == 0.37 / 2.0
+    # D_j from the centre and the goal: a 3-4-5 triangle
+    assert goal_charge(0.5, 4.0, 1.0, 1.0, -3.0) == 0.5 / 5.5
 
 
 @given(st.floats(-100.0, 100.0))

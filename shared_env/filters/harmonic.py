@@ -16,9 +16,9 @@ from shared_env.filters.compiled import CompiledFilter
 from shared_env.model.allocation import OB_RO, OB_X, OB_Y, ZONE_DANGER, update_allocation
 from shared_env.model.control import is_adversarial, shared_command
 from shared_env.model.field import (
+    goal_charge,
     heading_from_field,
     heading_rate_cs,
-    obstacle_charge,
     sink_terms,
     source_terms,
     wrap_angle,
@@ -82,9 +82,7 @@ def goal_geometry(i: int, active: int, gx: float, gy: float, a):
     if not kept:
         cx = a.obstacles[i, active, OB_X]
         cy = a.obstacles[i, active, OB_Y]
-        fstate[i, S.FIELD_CHARGE] = obstacle_charge(
-            a.obstacles[i, active, OB_RO], math.hypot(cx - gx, cy - gy)
-        )
+        fstate[i, S.FIELD_CHARGE] = goal_charge(a.obstacles[i, active, OB_RO], cx, cy, gx, gy)
         ux = cx - gx
         uy = cy - gy
         norm = math.sqrt(ux * ux + uy * uy)
@@ -111,10 +109,7 @@ def field_heading(
         if j == active or superpose:
             cx = obstacles[j, OB_X]
             cy = obstacles[j, OB_Y]
-            if j == active:
-                q = active_charge
-            else:
-                q = obstacle_charge(obstacles[j, OB_RO], math.hypot(cx - gx, cy - gy))
+            q = active_charge if j == active else goal_charge(obstacles[j, OB_RO], cx, cy, gx, gy)
             sx, sy, sxx, sxy, syy = source_terms(px, py, cx, cy, q)
             fx += sx
             fy += sy

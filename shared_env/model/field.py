@@ -64,6 +64,12 @@ def obstacle_charge(r_o: float, goal_distance: float) -> float:
 
 
 @jit
+def goal_charge(r_o: float, cx: float, cy: float, gx: float, gy: float) -> float:
+    """q_j of Eq. (4) for the obstacle of radius r_o centred at c and the goal g: D_j = |c - g|."""
+    return obstacle_charge(r_o, math.hypot(cx - gx, cy - gy))
+
+
+@jit
 def sink_terms(px: float, py: float, gx: float, gy: float):
     """Contribution of the unit sink at the goal to F and its Jacobian (Eq. 3, 5).
 
@@ -105,7 +111,7 @@ def field_and_jacobian(
     px: float, py: float, gx: float, gy: float, cx: float, cy: float, r_o: float
 ):
     """F = -grad phi_j and its Jacobian for one obstacle of radius r_o and a goal (Eq. 3-5)."""
-    charge = obstacle_charge(r_o, math.hypot(cx - gx, cy - gy))
+    charge = goal_charge(r_o, cx, cy, gx, gy)
     fx, fy, jxx, jxy, jyy = sink_terms(px, py, gx, gy)
     sx, sy, sxx, sxy, syy = source_terms(px, py, cx, cy, charge)
     return fx + sx, fy + sy, jxx + sxx, jxy + sxy, jyy + syy
