@@ -118,6 +118,8 @@ class SB3VecEnv(VecEnv):
         self.dt = self.env.config.dt
         self._base_seed = seed
         self._actions = np.zeros((num_envs, 1))
+        #: The checked actions of the step under way, as the kernel reads them.
+        self._checked_actions = np.zeros(num_envs)
         self._obs: np.ndarray | None = None
         self._info: dict[str, Any] = {}
         self._returns = np.zeros(num_envs)
@@ -211,7 +213,8 @@ class SB3VecEnv(VecEnv):
         truncated and done flags as :meth:`SharedControlVectorEnv.step` computes them, and
         the number of envs that ended."""
         state = self.env.state
-        self.env.threads.step(state, validate_actions(actions, self.num_envs), True)
+        checked = validate_actions(actions, self.num_envs, self._checked_actions)
+        self.env.threads.step(state, checked, True)
         n = self.num_envs
         obs = np.empty_like(state.obs)
         rewards = np.empty(n, dtype=np.float32)

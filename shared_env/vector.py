@@ -60,7 +60,8 @@ class SharedControlVectorEnv(VectorEnv):
 
     The arrays returned by :meth:`step` and :meth:`reset` are the caller's: later steps do not
     write into them. The info dict is a ``dict`` whose entries are built from a snapshot of the
-    step when first read (:class:`shared_env.sim.batch_info.BatchInfo`).
+    step when first read (:class:`shared_env.sim.batch_info.BatchInfo`); its ``_key`` masks over
+    every env are one read-only array of True shared by all steps.
     """
 
     def __init__(
@@ -110,6 +111,8 @@ class SharedControlVectorEnv(VectorEnv):
         self.threads = ThreadChoice(num_envs, parallel)
         self._seeded = [False] * num_envs
         self._started = False
+        #: The checked actions of the step under way, as the kernel reads them.
+        self._actions = np.zeros(num_envs)
 
     # --- episodes ---------------------------------------------------------------------------
     def reset(
@@ -167,7 +170,7 @@ class SharedControlVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if not self._started:
             raise RuntimeError("SharedControlVectorEnv: call reset() before step()")
-        actions = validate_actions(actions, self.num_envs)
+        actions = validate_actions(actions, self.num_envs, self._actions)
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         state = self.state
         returns = state.new_returns()

@@ -98,6 +98,20 @@ def test_entries_have_gymnasium_vector_format():
     assert keys.index("_t") > keys.index("reward_terms")  # values first, then the masks
 
 
+def test_masks_of_every_env_are_read_only_and_stay_true():
+    vec = SharedControlVectorEnv(N, parallel=False)
+    vec.reset(seed=0)
+    _, _, _, _, first = vec.step(np.zeros(N))
+    mask = first["_reward_terms"]
+    assert mask.dtype == bool and mask.shape == (N,) and mask.all()
+    with pytest.raises(ValueError, match="read-only"):
+        mask[0] = False
+    for _ in range(3):
+        _, _, _, _, infos = vec.step(np.ones(N))
+        assert infos["_t"].all() and infos["reward_terms"]["_progress"].all()
+    assert mask.all()
+
+
 def test_behaves_as_a_dict():
     vec = stepped()
     infos = vec.state.infos()

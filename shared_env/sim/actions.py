@@ -9,9 +9,13 @@ are accepted here; the kernel clips them (documented in the env).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
+import numba
 import numpy as np
+
+from shared_env.sim.jit import direct, jit_entry
 
 #: NumPy dtype kinds accepted as actions: signed and unsigned integers and floats.
 NUMERIC_KINDS = "iuf"
@@ -53,24 +57,67 @@ def validate_action(action: Any) -> float:
     return value
 
 
-def validate_actions(actions: Any, n_envs: int) -> np.ndarray:
+@jit_entry
+def copy_finite(source, target) -> int:
+    """Copy ``source`` into the float64 ``target`` (same length) up to its first entry that is
+    not finite; returns that entry's index, or -1 when every entry is finite and copied."""
+    for i in range(source.shape[0]):
+        value = np.float64(source[i])
+        if not math.isfinite(value):
+            return i
+        target[i] = value
+    return -1
+
+
+#: The compiled :func:`copy_finite` for C-contiguous float64 targets, by the source's dtype
+#: (made on first use; :func:`shared_env.sim.jit.direct`).
+_COPY_FINITE: dict[str, Callable[[np.ndarray, np.ndarray], int]] = {}
+
+#: Source dtypes the compiled copy takes: float32 (what stable-baselines3 policies give) and
+#: float64.
+_FAST_DTYPES = "fd"
+
+
+def _copy_finite_entry(dtype: np.dtype) -> Callable[[np.ndarray, np.ndarray], int]:
+    entry = _COPY_FINITE.get(dtype.char)
+    if entry is None:
+        example = np.zeros(1, dtype=dtype)
+        entry = _COPY_FINITE[dtype.char] = direct(copy_finite, example, np.zeros(1))
+    return entry
+
+
+def validate_actions(actions: Any, n_envs: int, out: np.ndarray | None = None) -> np.ndarray:
     """Batched actions as float64 (N,); ValueError naming the entry if not real, finite or of
-    shape (N,) / (N, 1)."""
+    shape (N,) / (N, 1).
+
+    ``out``: a C-contiguous float64 array of shape (N,) that receives the values and is returned
+    (the vector env keeps one, so a step allocates nothing here); without it a new array, or
+    ``actions`` itself when it already is float64 of shape (N,) or (N, 1), is returned. A float32
+    or float64 C-contiguous array is copied and checked in one compiled pass
+    (:func:`copy_finite`): 1.6-1.9 us at N = 1024, against 3.7-4.6 us for NumPy's conversion
+    and reduction.
+    """
     if (
-        type(actions) is np.ndarray
-        and actions.dtype.kind == "f"
+        out is not None
+        and type(actions) is np.ndarray
+        and actions.dtype.char in _FAST_DTYPES
         and actions.shape in ((n_envs,), (n_envs, 1))
+        and actions.flags.c_contiguous
+        and not numba.config.DISABLE_JIT
     ):
-        # The common case, checked with one reduction: the sum of finite values is finite
-        # unless it overflows, and then the full check below finds nothing to report.
-        array = actions.astype(np.float64, copy=False).reshape(n_envs)
-        if math.isfinite(array.sum()):
-            return array
+        bad = _copy_finite_entry(actions.dtype)(actions.reshape(n_envs), out)
+        if bad < 0:
+            return out
+        value = float(actions.reshape(n_envs)[bad])
+        raise ValueError(f"actions[{bad}]={value!r} is invalid: must be finite")
     array = _numeric_array(actions, "actions").astype(np.float64, copy=False)
     if array.shape not in ((n_envs,), (n_envs, 1)):
         raise ValueError(f"actions shape {array.shape} is invalid: expected ({n_envs}, 1)")
     array = array.reshape(n_envs)
     if not np.isfinite(array).all():
         bad = int(np.flatnonzero(~np.isfinite(array))[0])
-        raise ValueError(f"actions[{bad}]={array[bad]!r} is invalid: must be finite")
-    return array
+        raise ValueError(f"actions[{bad}]={float(array[bad])!r} is invalid: must be finite")
+    if out is None:
+        return array
+    out[:] = array
+    return out

@@ -971,14 +971,15 @@ def allocate(n_envs: int, n_obstacles: int, history_length: int, k_obs: int) -> 
 
 def new_returns(n_envs: int, obs_size: int, state_columns: np.ndarray) -> StepReturns:
     """Fresh (uninitialised) :data:`StepReturns` for one step of ``n_envs`` envs."""
+    # Positional: the keywords took 1-3 us more, once per step.
     return StepReturns(
-        obs=np.empty((n_envs, obs_size), dtype=np.float32),
-        rewards=np.empty(n_envs),
-        terminated=np.empty(n_envs, dtype=bool),
-        truncated=np.empty(n_envs, dtype=bool),
-        outputs=np.empty((n_envs, N_OUTPUTS)),
-        state=np.empty((n_envs, state_columns.shape[0])),
-        state_columns=state_columns,
+        np.empty((n_envs, obs_size), dtype=np.float32),  # obs
+        np.empty(n_envs),  # rewards
+        np.empty(n_envs, dtype=bool),  # terminated
+        np.empty(n_envs, dtype=bool),  # truncated
+        np.empty((n_envs, N_OUTPUTS)),  # outputs
+        np.empty((n_envs, state_columns.shape[0])),  # state
+        state_columns,
     )
 
 

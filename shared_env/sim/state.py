@@ -96,6 +96,10 @@ class KernelState:
         self._single_step: Any = None
         #: The returns of a batch step that hands nothing back (:func:`kernel.no_returns`).
         self.no_returns = K.no_returns(self.obs.shape[1], STATE_INFO_COLUMNS)
+        #: The ``_key`` mask of an info of every env, shared by the infos of all steps and
+        #: read-only (np.ones took 1.3 us a step at N = 1024).
+        self.every_env = np.ones(n_envs, dtype=bool)
+        self.every_env.flags.writeable = False
         self.scenarios: list[Scenario] = [scenario] * n_envs
         for i in range(n_envs):
             self.write_spec(i, scenario)
@@ -276,17 +280,19 @@ class KernelState:
         if self.compiled:
             actions = np.ascontiguousarray(actions, dtype=np.float64)
             arrays = self.arrays
-            entry = self.entry(
-                K.batch_chunks,
-                NO_SIGNAL,
-                self._single_counters,
-                self.n_envs,
-                0,
-                actions,
-                mode,
-                arrays,
-                wanted,
-            )
+            entry = self._entries.get(K.batch_chunks)
+            if entry is None:
+                entry = self.entry(
+                    K.batch_chunks,
+                    NO_SIGNAL,
+                    self._single_counters,
+                    self.n_envs,
+                    0,
+                    actions,
+                    mode,
+                    arrays,
+                    wanted,
+                )
             threads = step_threads() if parallel and self.n_envs > CHUNK else 1
 
             def run_chunks(counters: np.ndarray, signal: np.ndarray, home: int) -> bool:
@@ -424,7 +430,7 @@ class KernelState:
         outputs = self.outputs if outputs is None else outputs
         fstate = self.fstate if fstate is None else fstate
         if mask is None:
-            mask = np.ones(self.n_envs, dtype=bool)
+            mask = self.every_env
         source = _InfoSource(outputs.copy(), fstate[:, STATE_INFO_COLUMNS], mask)
         return BatchInfo(_INFO_RECIPES, source.make)
 
@@ -432,8 +438,8 @@ class KernelState:
         """:meth:`infos` of a step from the arrays the kernel wrote into ``returns``, read without
         a copy: its outputs are the state's own until the next step or reset (:meth:`_reclaim`)
         replaces them, and its state snapshot is the info's alone."""
-        mask = np.ones(self.n_envs, dtype=bool)
-        return BatchInfo(_INFO_RECIPES, _InfoSource(returns.outputs, returns.state, mask).make)
+        source = _InfoSource(returns.outputs, returns.state, self.every_env)
+        return BatchInfo(_INFO_RECIPES, source.make)
 
 
 def _info_recipes() -> tuple[dict[str, tuple[str, Any]], dict[str, tuple[str, Any]]]:
