@@ -151,6 +151,30 @@ def test_equality_builds_every_entry():
     assert BatchInfo({"a": 1}, double) == BatchInfo({"a": 2}, lambda recipe: recipe)
 
 
+@pytest.mark.parametrize(
+    "change",
+    [
+        lambda info: info["a"],
+        lambda info: info.__setitem__("b", 0),
+        lambda info: info.__delitem__("c"),
+        lambda info: info.pop("a"),
+        lambda info: info.setdefault("b"),
+        lambda info: info.update({"c": 5}),
+        lambda info: info.clear(),
+        lambda info: info.popitem(),
+        lambda info: list(info),
+    ],
+    ids=["read", "set", "del", "pop", "setdefault", "update", "clear", "popitem", "iterate"],
+)
+def test_the_recipes_are_shared_and_never_written(change):
+    recipes = {"a": 1, "b": 2, "c": 3}
+    info = BatchInfo(recipes, lambda recipe: 10 * recipe)
+    other = BatchInfo(recipes, lambda recipe: 10 * recipe)
+    change(info)
+    assert recipes == {"a": 1, "b": 2, "c": 3}
+    assert other == {"a": 10, "b": 20, "c": 30}
+
+
 def test_unread_entries_are_not_built():
     calls = []
 

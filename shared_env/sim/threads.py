@@ -181,7 +181,9 @@ class _Job:
             self.error = error
             self.all_done.set()
             return None
-        if self.counters[-1] >= self.n_envs:
+        # The stepping thread waits on the flag only within its call, and the next step begins
+        # only after that call has returned: a worker that saw it begin need not set the flag.
+        if not begun and self.counters[-1] >= self.n_envs:
             self.all_done.set()
         return begun
 
