@@ -104,7 +104,10 @@ class SharedControlEnv(gym.Env):
     ``theta_d`` is the offset reference), ``step_guard`` (the step guard replaced the command),
     ``goal_switched``, ``feasible``, ``fallback``, ``invalid_state``, ``pose`` and
     ``reward_terms``. The zone and k_s refer to the pose at which the filter decided. Each key is
-    a row of the output table :data:`shared_env.sim.layout.OUTPUTS`, with its meaning.
+    a row of the output table :data:`shared_env.sim.layout.OUTPUTS`, with its meaning. The info
+    of a step is a ``dict`` whose entries are built when first read, from a snapshot of the step
+    (iterating, comparing, copying or pickling it builds them all; see
+    :class:`shared_env.sim.batch_info.BatchInfo`).
 
     ## Arguments
 
@@ -206,7 +209,7 @@ class SharedControlEnv(gym.Env):
             gym.logger.warn("SharedControl-v1: step() after the episode ended; call reset() first")
         self.state.step_one(0, validate_action(action))
         out = self.state.outputs[0]
-        info = self.state.info(0)
+        info = self.state.step_info(0)
         reward = float(self.reward_fn(info)) if self.reward_fn is not None else float(out[O.REWARD])
         self._ended = bool(out[O.TERMINATED]) or bool(out[O.TRUNCATED])
         if self._renderer is not None:

@@ -207,3 +207,24 @@ def test_gymnasium_vector_wrappers(mode):
         assert all("collision" in info for info in infos)
         episodes += sum("episode" in info for info in infos)
     assert episodes >= 6
+
+
+def test_single_env_info_is_built_on_reading_and_equals_the_full_info():
+    env = shared_env.SharedControlEnv(scenario="random", config={"guarantees": "ignore"})
+    env.reset(seed=2)
+    rng = np.random.default_rng(2)
+    kept = []
+    for step in range(300):
+        _, _, terminated, truncated, info = env.step(rng.uniform(-1.5, 1.5, 1))
+        full = env.state.info(0)
+        assert isinstance(info, dict)
+        if step % 3 == 0:  # some infos read at once, others only after later steps
+            assert list(info) == list(full) and info == full
+            for key, value in full.items():
+                assert type(info[key]) is type(value)
+        else:
+            kept.append((info, full))
+        if terminated or truncated:
+            env.reset()
+    for info, full in kept:  # each is a snapshot of its own step
+        assert info == full

@@ -484,6 +484,19 @@ def read_outputs(row: list[float], by_kind: dict[str, tuple[tuple[str, int], ...
     return values
 
 
+def scalar_output(kind: str, value: float) -> Any:
+    """One output value (a float of an output row) as the info reports its kind: the entry by
+    entry counterpart of :func:`read_outputs` (a float as is, a flag as bool, a zone code as its
+    name, an index as int)."""
+    if kind == "flag":
+        return value != 0.0
+    if kind == "zone":
+        return ZONE_NAMES[int(value)]
+    if kind == "index":
+        return int(value)
+    return value
+
+
 def output_column(kind: str, values: np.ndarray) -> np.ndarray:
     """Values of an output column (an array, any shape) as the info reports them: a float
     column as a new float64 array, a flag as bool, a zone code as its name, an index as int64."""

@@ -27,6 +27,7 @@ from shared_env.sim.layout import (
     FILTER_OUTPUTS,
     INFO_OUTPUTS,
     REWARD_OUTPUTS,
+    SCALAR_KINDS,
     STATE_INFO,
     STATE_INFO_COLUMNS,
     I,
@@ -36,6 +37,7 @@ from shared_env.sim.layout import (
     output_column,
     outputs_by_kind,
     read_outputs,
+    scalar_output,
 )
 from shared_env.sim.threads import CHUNK, NO_SIGNAL, new_counters, step_pool, step_threads
 
@@ -414,6 +416,13 @@ class KernelState:
         info["reward_terms"] = {key: out[col] for key, col in _REWARD_ITEMS}
         return info
 
+    def step_info(self, i: int) -> BatchInfo:
+        """:meth:`info` of env i, built entry by entry when first read (:class:`BatchInfo`): the
+        single env's step returns it, and building all of :meth:`info` took about half of that
+        step (4.9 us of 10 us). Its values are a snapshot of this step, taken here."""
+        source = _EnvInfoSource(self.outputs[i].tolist(), self.fstate[i].tolist())
+        return BatchInfo(_ENV_INFO_RECIPES, source.make)
+
     def infos(
         self,
         outputs: np.ndarray | None = None,
@@ -467,6 +476,43 @@ def _info_recipes() -> tuple[dict[str, tuple[str, Any]], dict[str, tuple[str, An
 
 
 _INFO_RECIPES, _TERM_RECIPES = _info_recipes()
+
+
+def _env_info_recipes() -> dict[str, tuple[str, Any]]:
+    """Recipes of one env's info (:meth:`KernelState.step_info`), keys in :meth:`KernelState.info`'s
+    order: the outputs by kind, then the goal point, the pose and the reward terms."""
+    recipes: dict[str, tuple[str, Any]] = {}
+    for kind in SCALAR_KINDS:
+        for key, col in _INFO_BY_KIND[kind]:
+            recipes[key] = (kind, col)
+    for key in ("goal_point", "pose", "reward_terms"):
+        recipes[key] = (key, None)
+    return recipes
+
+
+_ENV_INFO_RECIPES = _env_info_recipes()
+
+
+class _EnvInfoSource:
+    """One env's output row and state row of one step, as lists (:meth:`KernelState.step_info`)."""
+
+    __slots__ = ("fstate", "out")
+
+    def __init__(self, out: list[float], fstate: list[float]) -> None:
+        self.out = out
+        self.fstate = fstate
+
+    def make(self, recipe: tuple[str, Any]) -> Any:
+        """The value of an info entry, as :meth:`KernelState.info` gives it."""
+        kind, col = recipe
+        if col is not None:
+            return scalar_output(kind, self.out[col])
+        f = self.fstate
+        if kind == "goal_point":
+            return None if math.isnan(f[_GOAL_X]) else (f[_GOAL_X], f[_GOAL_Y])
+        if kind == "pose":
+            return tuple([f[c] for c in _POSE_COLUMNS])
+        return {key: self.out[c] for key, c in _REWARD_ITEMS}
 
 
 class _InfoSource:
