@@ -91,9 +91,9 @@ def validate_actions(actions: Any, n_envs: int, out: np.ndarray | None = None) -
     shape (N,) / (N, 1).
 
     ``out``: a C-contiguous float64 array of shape (N,) that receives the values and is returned
-    (the vector env keeps one, so a step allocates nothing here); without it a new array, or
-    ``actions`` itself when it already is float64 of shape (N,) or (N, 1), is returned. A float32
-    or float64 C-contiguous array is copied and checked in one compiled pass
+    (the vector env keeps one, so a step allocates nothing here); without it a new array, or a
+    view of ``actions`` when it already is float64 of shape (N,) or (N, 1), is returned. With
+    ``out``, a float32 or float64 C-contiguous array is copied and checked in one compiled pass
     (:func:`copy_finite`): 1.6-1.9 us at N = 1024, against 3.7-4.6 us for NumPy's conversion
     and reduction.
     """
