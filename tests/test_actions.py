@@ -97,10 +97,25 @@ def test_batches_are_copied_into_the_given_array(dtype, shape):
         np.array([1, 0, -1, 2, 3], np.int16),
         [0.5, 0.25, 0.0, -0.25, -0.5],
         np.array([0.5, 0.25, 0.0, -0.25, -0.5], np.float16),
+        np.array([0.5, 0.25, 0.0, -0.25, -0.5], ">f4"),
+        np.array([0.5, 0.25, 0.0, -0.25, -0.5], ">f8"),
+        np.frombuffer(b"\0" + np.arange(5, dtype=np.float32).tobytes(), np.float32, offset=1),
+        np.frombuffer(np.arange(5, dtype=np.float32).tobytes(), np.float32),  # read-only
     ],
-    ids=["strided", "int16", "list", "float16"],
+    ids=[
+        "strided",
+        "int16",
+        "list",
+        "float16",
+        "big-endian32",
+        "big-endian64",
+        "unaligned",
+        "read-only",
+    ],
 )
 def test_other_batches_are_copied_into_the_given_array_too(actions):
+    validate_actions(np.zeros(5, np.float32), 5, np.zeros(5))  # the native entries are made
+    validate_actions(np.zeros(5), 5, np.zeros(5))
     out = np.full(5, 7.0)
     result = validate_actions(actions, 5, out)
     assert result is out

@@ -70,7 +70,8 @@ def copy_finite(source, target) -> int:
 
 
 #: The compiled :func:`copy_finite` for C-contiguous float64 targets, by the source's dtype
-#: (made on first use; :func:`shared_env.sim.jit.direct`).
+#: (made on first use; :func:`shared_env.sim.jit.direct`). Only native-byte-order, aligned,
+#: C-contiguous sources reach it: the entry does not check its arguments' types.
 _COPY_FINITE: dict[str, Callable[[np.ndarray, np.ndarray], int]] = {}
 
 #: Source dtypes the compiled copy takes: float32 (what stable-baselines3 policies give) and
@@ -93,7 +94,8 @@ def validate_actions(actions: Any, n_envs: int, out: np.ndarray | None = None) -
     ``out``: a C-contiguous float64 array of shape (N,) that receives the values and is returned
     (the vector env keeps one, so a step allocates nothing here); without it a new array, or a
     view of ``actions`` when it already is float64 of shape (N,) or (N, 1), is returned. With
-    ``out``, a float32 or float64 C-contiguous array is copied and checked in one compiled pass
+    ``out``, a float32 or float64 array (C-contiguous, aligned, in the machine's byte order; any
+    other goes through NumPy) is copied and checked in one compiled pass
     (:func:`copy_finite`): 1.6-1.9 us at N = 1024, against 3.7-4.6 us for NumPy's conversion
     and reduction.
     """
@@ -101,8 +103,10 @@ def validate_actions(actions: Any, n_envs: int, out: np.ndarray | None = None) -
         out is not None
         and type(actions) is np.ndarray
         and actions.dtype.char in _FAST_DTYPES
+        and actions.dtype.isnative
         and actions.shape in ((n_envs,), (n_envs, 1))
         and actions.flags.c_contiguous
+        and actions.flags.aligned
         and not numba.config.DISABLE_JIT
     ):
         bad = _copy_finite_entry(actions.dtype)(actions.reshape(n_envs), out)
