@@ -69,10 +69,11 @@ def copy_finite(source, target) -> int:
     return -1
 
 
-#: The compiled :func:`copy_finite` for C-contiguous float64 targets, by the source's dtype
-#: (made on first use; :func:`shared_env.sim.jit.direct`). Only native-byte-order, aligned,
-#: C-contiguous sources reach it: the entry does not check its arguments' types.
-_COPY_FINITE: dict[str, Callable[[np.ndarray, np.ndarray], int]] = {}
+#: The compiled :func:`copy_finite` for C-contiguous float64 targets, by the source's dtype,
+#: byte order included (made on first use; :func:`shared_env.sim.jit.direct`). Only aligned,
+#: C-contiguous sources in the machine's byte order reach it: the entry does not check its
+#: arguments' types.
+_COPY_FINITE: dict[np.dtype, Callable[[np.ndarray, np.ndarray], int]] = {}
 
 #: Source dtypes the compiled copy takes: float32 (what stable-baselines3 policies give) and
 #: float64.
@@ -80,10 +81,10 @@ _FAST_DTYPES = "fd"
 
 
 def _copy_finite_entry(dtype: np.dtype) -> Callable[[np.ndarray, np.ndarray], int]:
-    entry = _COPY_FINITE.get(dtype.char)
+    entry = _COPY_FINITE.get(dtype)
     if entry is None:
         example = np.zeros(1, dtype=dtype)
-        entry = _COPY_FINITE[dtype.char] = direct(copy_finite, example, np.zeros(1))
+        entry = _COPY_FINITE[dtype] = direct(copy_finite, example, np.zeros(1))
     return entry
 
 

@@ -410,10 +410,8 @@ class KernelState:
         out = (self.final_outputs if final else self.outputs)[i].tolist()
         f = (self.final_fstate if final else self.fstate)[i].tolist()
         info = read_outputs(out, _INFO_BY_KIND)
-        goal_x = f[_GOAL_X]
-        info["goal_point"] = None if math.isnan(goal_x) else (goal_x, f[_GOAL_Y])
-        info["pose"] = tuple([f[col] for col in _POSE_COLUMNS])
-        info["reward_terms"] = {key: out[col] for key, col in _REWARD_ITEMS}
+        for key, build in _ROW_ENTRIES.items():
+            info[key] = build(out, f)
         return info
 
     def step_info(self, i: int) -> BatchInfo:
@@ -478,15 +476,33 @@ def _info_recipes() -> tuple[dict[str, tuple[str, Any]], dict[str, tuple[str, An
 _INFO_RECIPES, _TERM_RECIPES = _info_recipes()
 
 
+def _goal_point(out: list[float], f: list[float]) -> tuple[float, float] | None:
+    goal_x = f[_GOAL_X]
+    return None if math.isnan(goal_x) else (goal_x, f[_GOAL_Y])
+
+
+def _pose(out: list[float], f: list[float]) -> tuple[float, ...]:
+    return tuple([f[col] for col in _POSE_COLUMNS])
+
+
+def _reward_terms(out: list[float], f: list[float]) -> dict[str, float]:
+    return {key: out[col] for key, col in _REWARD_ITEMS}
+
+
+#: The entries of one env's info that are not single outputs, after those, each built from the
+#: env's output row and state row (as lists): :meth:`KernelState.info` and ``step_info``.
+_ROW_ENTRIES = {"goal_point": _goal_point, "pose": _pose, "reward_terms": _reward_terms}
+
+
 def _env_info_recipes() -> dict[str, tuple[str, Any]]:
     """Recipes of one env's info (:meth:`KernelState.step_info`), keys in :meth:`KernelState.info`'s
-    order: the outputs by kind, then the goal point, the pose and the reward terms."""
+    order: the outputs by kind, then the entries of :data:`_ROW_ENTRIES`."""
     recipes: dict[str, tuple[str, Any]] = {}
     for kind in SCALAR_KINDS:
         for key, col in _INFO_BY_KIND[kind]:
             recipes[key] = (kind, col)
-    for key in ("goal_point", "pose", "reward_terms"):
-        recipes[key] = (key, None)
+    for key, build in _ROW_ENTRIES.items():
+        recipes[key] = ("row", build)
     return recipes
 
 
@@ -504,15 +520,10 @@ class _EnvInfoSource:
 
     def make(self, recipe: tuple[str, Any]) -> Any:
         """The value of an info entry, as :meth:`KernelState.info` gives it."""
-        kind, col = recipe
-        if col is not None:
-            return scalar_output(kind, self.out[col])
-        f = self.fstate
-        if kind == "goal_point":
-            return None if math.isnan(f[_GOAL_X]) else (f[_GOAL_X], f[_GOAL_Y])
-        if kind == "pose":
-            return tuple([f[c] for c in _POSE_COLUMNS])
-        return {key: self.out[c] for key, c in _REWARD_ITEMS}
+        kind, where = recipe
+        if kind == "row":
+            return where(self.out, self.fstate)
+        return scalar_output(kind, self.out[where])
 
 
 class _InfoSource:
