@@ -1,8 +1,8 @@
 """The observation's obstacle slots: nearest first, ties to the lower index, then absent ones.
 
 The kernel keeps the order between steps and reuses it where it still holds
-(:func:`shared_env.sim.kernel.kept_order`); whatever the kept value, stale or never written, the
-slots must be those of the selection, checked here against a sort in plain Python.
+(:func:`shared_env.sim.kernel.write_kept_order`); whatever the kept value, stale or never
+written, the slots must be those of the selection, checked here against a sort in plain Python.
 """
 
 from __future__ import annotations

@@ -52,11 +52,17 @@ def arc_step_rotated(
     """:func:`arc_step` given cos/sin of the heading; also returns cos/sin of the new heading.
 
     The same chord formula, with the half-turn applied by rotation (two trigonometric calls
-    instead of five per step): returns ``(x, y, theta, cos(theta), sin(theta))`` after dt.
+    instead of five per step, none for a straight step, omega = 0): returns
+    ``(x, y, theta, cos(theta), sin(theta))`` after dt.
     """
     half_turn = 0.5 * omega * dt
-    cos_a = math.cos(half_turn)
-    sin_a = math.sin(half_turn)
+    if half_turn == 0.0:
+        # A straight step: cos(+-0) = 1 and sin(+-0) = +-0 exactly, without the calls.
+        cos_a = 1.0
+        sin_a = half_turn
+    else:
+        cos_a = math.cos(half_turn)
+        sin_a = math.sin(half_turn)
     chord = v * dt * (sin_a / half_turn if abs(half_turn) >= 1e-4 else sinc(half_turn))
     cos_mid = cos_t * cos_a - sin_t * sin_a
     sin_mid = sin_t * cos_a + cos_t * sin_a

@@ -200,15 +200,18 @@ def obstacle_clearance(i: int, j: int, a) -> float:
 
 
 @jit
-def kept_order(i: int, n: int, a) -> bool:
-    """Whether the order kept in ``istate[i, I.OBS_ORDER]`` is the order the selection of
+def write_kept_order(i: int, n: int, x: float, y: float, cos_t: float, sin_t: float, a) -> bool:
+    """Write slots 0..n-1 of env i's observation in the order kept in
+    ``istate[i, I.OBS_ORDER]`` and return whether it is the order the selection of
     :func:`write_observation` gives all n obstacles now: each index below n, each clearance
     below inf (NaN and +inf are never listed), and the (clearance, index) pairs strictly
-    increasing, which also makes the n indices distinct. Obstacles move in and out of each
-    other's order rarely, so this check usually replaces the selection, a loop of branches that
-    depend on each env's geometry and the observation's costliest part (about 30 ns of an
-    env-step at N = 1024 against about 15 ns for the check and the slots); any value of the
-    column, stale or never written, is either verified this way or rejected."""
+    increasing, which also makes the n indices distinct. When it is not, the selection runs and
+    writes every slot again. Obstacles move in and out of each other's order rarely, so this
+    check usually replaces the selection, a loop of branches that depend on each env's geometry
+    and the observation's costliest part (about 30 ns of an env-step at N = 1024 against about
+    15 ns for the check and the slots); any value of the column, stale or never written, is
+    either verified this way or rejected. Each slot is written as its obstacle is checked, so
+    its clearance is read once."""
     packed = a.istate[i, I.OBS_ORDER]
     holds = True
     previous = -math.inf
@@ -218,6 +221,7 @@ def kept_order(i: int, n: int, a) -> bool:
         inside = j < n
         j = j if inside else 0
         c = obstacle_clearance(i, j, a)
+        write_obstacle_slot(i, s, j, c, x, y, cos_t, sin_t, a)
         after = (c > previous) | ((c == previous) & (j > previous_j))
         holds = holds & inside & (c < math.inf) & after
         previous = c
@@ -250,12 +254,23 @@ def write_obstacle_slot(
 
 @jit
 def write_observation(i: int, a, defer_bearings: bool) -> None:
-    """Observation row i from the true pose (see the index table of SharedControlEnv).
+    """Observation row i from the true pose (:func:`write_observation_at`, with the distance to
+    the target computed here)."""
+    dx = a.fstate[i, S.TARGET_X] - a.fstate[i, S.X]
+    dy = a.fstate[i, S.TARGET_Y] - a.fstate[i, S.Y]
+    write_observation_at(i, a, defer_bearings, math.sqrt(dx * dx + dy * dy))
+
+
+@jit
+def write_observation_at(i: int, a, defer_bearings: bool, target_distance: float) -> None:
+    """Observation row i from the true pose (see the index table of SharedControlEnv), given
+    the distance to the target, ``sqrt(dx * dx + dy * dy)`` of the offset (dx, dy) from the
+    true position to the target (:func:`advance` has it already).
 
     The K = ``P.K_OBS`` slots list the obstacles by clearance, nearest first, ties to the lower
     index, then absent obstacles; an obstacle whose clearance is NaN or +inf is not listed.
     When all n obstacles are listed (n <= K, n <= ORDER_SLOTS), the previous step's order is
-    reused where :func:`kept_order` verifies it, else the selection runs and keeps its order.
+    reused where :func:`write_kept_order` verifies it, else the selection runs and keeps its order.
 
     The bearings are float32 values, so they come from :func:`write_bearings`, which gives the
     same float32 as ``math.atan2`` in a fraction of its time. Their atan2 arguments are kept in
@@ -275,17 +290,13 @@ def write_observation(i: int, a, defer_bearings: bool) -> None:
     row[4] = fstate[i, S.V]
     dx = fstate[i, S.TARGET_X] - x
     dy = fstate[i, S.TARGET_Y] - y
-    row[5] = min(OBS_LIMIT, math.sqrt(dx * dx + dy * dy))
+    row[5] = min(OBS_LIMIT, target_distance)
     bearings[0, 0, i] = cos_t * dy - sin_t * dx
     bearings[1, 0, i] = cos_t * dx + sin_t * dy
     n = a.istate[i, I.N_OBSTACLES]
     k_obs = int(a.params[P.K_OBS])
     keeps = n <= k_obs and n <= ORDER_SLOTS
-    if keeps and kept_order(i, n, a):
-        packed = a.istate[i, I.OBS_ORDER]
-        for k in range(n):
-            j = (packed >> (ORDER_BITS * k)) & ORDER_MASK
-            write_obstacle_slot(i, k, j, obstacle_clearance(i, j, a), x, y, cos_t, sin_t, a)
+    if keeps and write_kept_order(i, n, x, y, cos_t, sin_t, a):
         for k in range(n, k_obs):
             write_obstacle_slot(i, k, -1, 0.0, x, y, cos_t, sin_t, a)
     else:
@@ -595,7 +606,8 @@ def advance(i: int, u_h: float, omega_command: float, a, defer_bearings: bool) -
     The clearance along the arc is computed exactly (:func:`arc_min_distance`) for every obstacle
     whose boundary lies within two step lengths of the arc's end points, which includes every
     possible collision; farther away the smaller end-point value is used. The exact distances
-    are computed in a loop of their own, run only when some obstacle is that near: inlined into
+    are computed in a loop of their own (which takes the minima over the obstacles again), run
+    only when some obstacle is that near: inlined into
     the loop over the obstacles, their code (four libm calls) made that loop three times slower
     even though it almost never ran.
     """
@@ -638,16 +650,19 @@ def advance(i: int, u_h: float, omega_command: float, a, defer_bearings: bool) -
         scratch[i, D_ARC, j] = d_min
         scratch[i, D_TRUE, j] = d_end
         clearance = min(clearance, d_end - r_o)
+        arc_center = min(arc_center, d_min)
+        arc_clearance = min(arc_clearance, d_min - r_o)
     if near:
+        arc_center = math.inf
+        arc_clearance = math.inf
         for j in range(n):
             if scratch[i, D_ARC, j] - obstacles[i, j, OB_RO] < reach:
                 scratch[i, D_ARC, j] = arc_min_distance(
                     x0, y0, theta0, v, omega, dt, obstacles[i, j, OB_X], obstacles[i, j, OB_Y]
                 )
-    for j in range(n):
-        d_min = scratch[i, D_ARC, j]
-        arc_center = min(arc_center, d_min)
-        arc_clearance = min(arc_clearance, d_min - obstacles[i, j, OB_RO])
+            d_min = scratch[i, D_ARC, j]
+            arc_center = min(arc_center, d_min)
+            arc_clearance = min(arc_clearance, d_min - obstacles[i, j, OB_RO])
     fstate[i, S.X] = x
     fstate[i, S.Y] = y
     fstate[i, S.THETA] = theta
@@ -741,7 +756,7 @@ def advance(i: int, u_h: float, omega_command: float, a, defer_bearings: bool) -
     out[O.REWARD] = r_progress + r_reach + r_collision + r_oob + r_time + r_intervention + r_closing
     fstate[i, S.PREV_TARGET_DIST] = target_distance
     fstate[i, S.PREV_CLEARANCE] = clearance
-    write_observation(i, a, defer_bearings)
+    write_observation_at(i, a, defer_bearings, target_distance)
 
 
 @jit

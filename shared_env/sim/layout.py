@@ -152,7 +152,10 @@ INT_STATE: tuple[Slot, ...] = (
     Slot("N_OBSTACLES", "obstacles of the episode"),
     Slot("GOAL_EVENTS", "goal points generated in the episode"),
     Slot("ESCAPE_SIDE", "side (+1 left, -1 right, 0 none) latched in the singular-line band"),
-    Slot("OBS_ORDER", "the observation's obstacle order last written, packed (kernel.kept_order)"),
+    Slot(
+        "OBS_ORDER",
+        "the observation's obstacle order last written, packed (kernel.write_kept_order)",
+    ),
     Slot("FIELD_OBSTACLE", "obstacle the FIELD_* values were computed for, -1 if none"),
 )
 
