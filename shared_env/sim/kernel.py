@@ -67,6 +67,7 @@ from shared_env.sim.layout import (
     REWARD_ADVERSARY,
     REWARD_OPERATOR,
     SP,
+    STATE_INFO_COLUMNS,
     STATUS_NO_OBSTACLE,
     STATUS_NO_START,
     STATUS_NO_TARGET,
@@ -122,8 +123,9 @@ KernelArrays = namedtuple(
 #: The arrays a vector step hands to its caller, fresh for each step so that the caller copies
 #: nothing: ``obs`` (N, d) float32 (after any reset), ``rewards`` (N,) float64, ``terminated`` and
 #: ``truncated`` (N,) bool (of the ended episode for an env that SAME_STEP reset), ``outputs``
-#: (N, N_OUTPUTS) and ``state`` (N, len(state_columns)) float64: the step's outputs and a snapshot
-#: of the state columns ``state_columns`` (int64) for the info dict. ``obs`` and ``outputs`` are
+#: (N, N_OUTPUTS) and ``state`` (N, len(STATE_INFO_COLUMNS)) float64: the step's outputs and a
+#: snapshot of the state columns of the info dict (:data:`STATE_INFO_COLUMNS`, a constant of the
+#: compiled code, so the copy is unrolled). ``obs`` and ``outputs`` are
 #: the batch's own ``a.obs`` and ``a.outputs`` for the step (the caller puts them into the
 #: :data:`KernelArrays`, :meth:`shared_env.sim.state.KernelState.step_all`): every env's step or
 #: reset writes its whole row of both, so the kernel writes them in place, on the thread that
@@ -131,7 +133,7 @@ KernelArrays = namedtuple(
 #: (:func:`no_returns`).
 StepReturns = namedtuple(
     "StepReturns",
-    ["obs", "rewards", "terminated", "truncated", "outputs", "state", "state_columns"],
+    ["obs", "rewards", "terminated", "truncated", "outputs", "state"],
 )
 
 #: Autoreset modes of :func:`batch_chunks`; NO_AUTORESET steps every env, ended or not (the
@@ -779,9 +781,8 @@ def gather_env(i: int, mode: int, a, r) -> None:
     r.rewards[i] = rows[i, O.REWARD]
     r.terminated[i] = rows[i, O.TERMINATED] != 0.0
     r.truncated[i] = rows[i, O.TRUNCATED] != 0.0
-    columns = r.state_columns
-    for k in range(columns.shape[0]):
-        r.state[i, k] = a.fstate[i, columns[k]]
+    for k in range(STATE_INFO_COLUMNS.shape[0]):
+        r.state[i, k] = a.fstate[i, STATE_INFO_COLUMNS[k]]
 
 
 @jit_entry
@@ -984,7 +985,7 @@ def allocate(n_envs: int, n_obstacles: int, history_length: int, k_obs: int) -> 
     )
 
 
-def new_returns(n_envs: int, obs_size: int, state_columns: np.ndarray) -> StepReturns:
+def new_returns(n_envs: int, obs_size: int) -> StepReturns:
     """Fresh (uninitialised) :data:`StepReturns` for one step of ``n_envs`` envs."""
     # Positional: the keywords took 1-3 us more, once per step.
     return StepReturns(
@@ -993,11 +994,10 @@ def new_returns(n_envs: int, obs_size: int, state_columns: np.ndarray) -> StepRe
         np.empty(n_envs, dtype=bool),  # terminated
         np.empty(n_envs, dtype=bool),  # truncated
         np.empty((n_envs, N_OUTPUTS)),  # outputs
-        np.empty((n_envs, state_columns.shape[0])),  # state
-        state_columns,
+        np.empty((n_envs, STATE_INFO_COLUMNS.shape[0])),  # state
     )
 
 
-def no_returns(obs_size: int, state_columns: np.ndarray) -> StepReturns:
+def no_returns(obs_size: int) -> StepReturns:
     """:data:`StepReturns` of length 0: a batch step that hands nothing back."""
-    return new_returns(0, obs_size, state_columns)
+    return new_returns(0, obs_size)

@@ -97,7 +97,7 @@ class KernelState:
         self._single_counters = new_counters()
         self._single_step: Any = None
         #: The returns of a batch step that hands nothing back (:func:`kernel.no_returns`).
-        self.no_returns = K.no_returns(self.obs.shape[1], STATE_INFO_COLUMNS)
+        self.no_returns = K.no_returns(self.obs.shape[1])
         #: The ``_key`` mask of an info of every env, shared by the infos of all steps and
         #: read-only (np.ones took 1.3 us a step at N = 1024).
         self.every_env = np.ones(n_envs, dtype=bool)
@@ -239,7 +239,7 @@ class KernelState:
 
     def new_returns(self) -> K.StepReturns:
         """Fresh arrays for the returns of one :meth:`step_all` (:data:`kernel.StepReturns`)."""
-        return K.new_returns(self.n_envs, self.obs.shape[1], STATE_INFO_COLUMNS)
+        return K.new_returns(self.n_envs, self.obs.shape[1])
 
     def step_all(
         self,
