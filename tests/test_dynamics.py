@@ -14,6 +14,7 @@ from shared_env.model.dynamics import (
     arc_min_distance,
     arc_step,
     arc_step_rotated,
+    arc_step_turned,
     next_normal,
     next_uniform,
     saturate,
@@ -125,20 +126,6 @@ def test_rotated_arc_step_equals_arc_step(x, y, theta, v, omega, dt):
     assert abs(rotated[4] - math.sin(reference[2])) < 1e-12
 
 
-def rotated_with_trigonometry(x, y, theta, cos_t, sin_t, v, omega, dt):
-    """arc_step_rotated's formula with cos and sin of the half-turn always called (plain
-    Python), the reference for its straight-step path."""
-    half_turn = 0.5 * omega * dt
-    cos_a = math.cos(half_turn)
-    sin_a = math.sin(half_turn)
-    chord = v * dt * (sin_a / half_turn if abs(half_turn) >= 1e-4 else sinc(half_turn))
-    cos_mid = cos_t * cos_a - sin_t * sin_a
-    sin_mid = sin_t * cos_a + cos_t * sin_a
-    cos_new = cos_mid * cos_a - sin_mid * sin_a
-    sin_new = sin_mid * cos_a + cos_mid * sin_a
-    return x + chord * cos_mid, y + chord * sin_mid, theta + omega * dt, cos_new, sin_new
-
-
 @settings(max_examples=300, deadline=None)
 @given(
     st.floats(-5, 5),
@@ -153,8 +140,11 @@ def test_a_straight_step_is_the_trigonometric_step_bit_for_bit(x, y, theta, v, o
     returned value, the sign of a zero included, is the one the calls give; tiny nonzero rates
     take the calls."""
     cos_t, sin_t = math.cos(theta), math.sin(theta)
+    half_turn = 0.5 * omega * dt
     fast = arc_step_rotated(x, y, theta, cos_t, sin_t, v, omega, dt)
-    reference = rotated_with_trigonometry(x, y, theta, cos_t, sin_t, v, omega, dt)
+    reference = arc_step_turned(
+        x, y, theta, cos_t, sin_t, v, omega, dt, math.cos(half_turn), math.sin(half_turn)
+    )
     for got, want in zip(fast, reference, strict=True):
         assert np.float64(got).tobytes() == np.float64(want).tobytes(), (got, want)
 

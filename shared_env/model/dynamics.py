@@ -53,16 +53,34 @@ def arc_step_rotated(
 
     The same chord formula, with the half-turn applied by rotation (two trigonometric calls
     instead of five per step, none for a straight step, omega = 0): returns
-    ``(x, y, theta, cos(theta), sin(theta))`` after dt.
+    ``(x, y, theta, cos(theta), sin(theta))`` after dt (:func:`arc_step_turned`).
     """
     half_turn = 0.5 * omega * dt
     if half_turn == 0.0:
         # A straight step: cos(+-0) = 1 and sin(+-0) = +-0 exactly, without the calls.
-        cos_a = 1.0
-        sin_a = half_turn
-    else:
-        cos_a = math.cos(half_turn)
-        sin_a = math.sin(half_turn)
+        return arc_step_turned(x, y, theta, cos_t, sin_t, v, omega, dt, 1.0, half_turn)
+    return arc_step_turned(
+        x, y, theta, cos_t, sin_t, v, omega, dt, math.cos(half_turn), math.sin(half_turn)
+    )
+
+
+@jit
+def arc_step_turned(
+    x: float,
+    y: float,
+    theta: float,
+    cos_t: float,
+    sin_t: float,
+    v: float,
+    omega: float,
+    dt: float,
+    cos_a: float,
+    sin_a: float,
+):
+    """:func:`arc_step_rotated`'s step given also ``cos_a``, ``sin_a``: cosine and sine of the
+    half-turn a = omega dt / 2. The chord v dt sinc(a) is laid along theta + a, and the heading
+    turned by a twice, each time by rotation."""
+    half_turn = 0.5 * omega * dt
     chord = v * dt * (sin_a / half_turn if abs(half_turn) >= 1e-4 else sinc(half_turn))
     cos_mid = cos_t * cos_a - sin_t * sin_a
     sin_mid = sin_t * cos_a + cos_t * sin_a
