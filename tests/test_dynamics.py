@@ -136,9 +136,9 @@ def test_rotated_arc_step_equals_arc_step(x, y, theta, v, omega, dt):
     periods,
 )
 def test_a_straight_step_is_the_trigonometric_step_bit_for_bit(x, y, theta, v, omega, dt):
-    """omega = +-0 skips cos and sin of the half-turn (cos(+-0) = 1, sin(+-0) = +-0): every
-    returned value, the sign of a zero included, is the one the calls give; tiny nonzero rates
-    take the calls."""
+    """A half-turn of +-0 (omega = +-0, or a tiny rate whose half-turn underflows) skips cos and
+    sin (cos(+-0) = 1, sin(+-0) = +-0): every returned value, the sign of a zero included, is the
+    one the calls give; the other tiny rates take the calls."""
     cos_t, sin_t = math.cos(theta), math.sin(theta)
     half_turn = 0.5 * omega * dt
     fast = arc_step_rotated(x, y, theta, cos_t, sin_t, v, omega, dt)
