@@ -1,4 +1,5 @@
-"""The speed benchmarks (step_speed, compare_revisions, sweep_speed) run and report figures."""
+"""The speed benchmarks (step_speed, compare_revisions, sweep_speed) run and report figures;
+instruction_count reads callgrind's output and builds a kernel valgrind can run."""
 
 from __future__ import annotations
 
@@ -84,3 +85,82 @@ def test_sweep_speed_runs_both_ways_and_finds_the_same_rows(capsys):
     assert "1. batched" in printed and "1. single env per episode" in printed
     assert "36 episodes" in printed and "CartPole-v1 before it" in printed
     assert "same rows both ways (timing columns aside): yes" in printed
+
+
+#: A callgrind output file in the format valgrind 3.19 writes: object and function names
+#: compressed to ids after first use, and calls whose inclusive cost belongs to the callee.
+CALLGRIND_OUT = """\
+# callgrind format
+version: 1
+creator: callgrind-3.19.0
+events: Ir
+summary: 1175
+
+ob=(1) /usr/lib/libpython3.11.so
+fl=(1) ceval.c
+fn=(1) _PyEval_EvalFrameDefault
+10 100
++2 50
+cob=(2) /usr/lib/x86_64-linux-gnu/libm.so.6
+cfi=(2) s_sin.c
+cfn=(2) __sincos_fma
+calls=3 0
+* 1000
+-1 5
+
+ob=(2)
+fl=(2)
+fn=(2)
+0 600
+
+ob=(3) ???
+fl=(3) ???
+fn=(3) 0x00000000216b6000
+0 400
+cob=(2)
+cfi=(2)
+cfn=(2)
+calls=1 0
+0 300
+* 20
+
+totals: 1175
+"""
+
+
+def test_instruction_count_reads_each_object_s_own_instructions(tmp_path):
+    """Self costs by object: compressed names resolved, a call's inclusive cost left to the
+    callee; the sum is callgrind's total."""
+    count = load_benchmark("instruction_count")
+    out = tmp_path / "run.callgrind"
+    out.write_text(CALLGRIND_OUT)
+    costs = count.object_costs(out)
+    assert costs == {
+        "/usr/lib/libpython3.11.so": 155,
+        "/usr/lib/x86_64-linux-gnu/libm.so.6": 600,
+        "???": 420,
+    }
+    assert sum(costs.values()) == 1175
+    assert count.by_place(costs) == {"kernel": 420, "libm": 600, "other": 155}
+
+
+def test_instruction_count_per_env_step_is_the_difference_over_the_counted_steps():
+    count = load_benchmark("instruction_count")
+    short = {"kernel": 1_000, "libm": 10, "other": 5_000}
+    long = {"kernel": 1_000 + 40 * 8 * 3, "libm": 10 + 40 * 8, "other": 5_000 + 40 * 8 * 2}
+    assert count.per_env_step(short, long, 40, 8) == {"kernel": 3.0, "libm": 1.0, "other": 2.0}
+
+
+def test_instruction_count_builds_the_kernel_without_avx512():
+    """Every feature valgrind cannot run is switched off explicitly; the others keep their
+    state, and the CPU's name is kept."""
+    count = load_benchmark("instruction_count")
+    chosen = count.valgrind_cpu(
+        {"avx2": True, "avx512f": True, "avx512vl": True, "evex512": True, "gfni": True,
+         "fma": True, "sse4a": False, "vaes": True},
+        "znver4",
+    )  # fmt: skip
+    assert chosen["NUMBA_CPU_NAME"] == "znver4"
+    assert chosen["NUMBA_CPU_FEATURES"].split(",") == [
+        "+avx2", "-avx512f", "-avx512vl", "-evex512", "+fma", "-gfni", "-sse4a", "-vaes",
+    ]  # fmt: skip
