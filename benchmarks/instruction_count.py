@@ -34,7 +34,6 @@ takes a few minutes, as valgrind runs Python about 50 times slower.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shutil
 import subprocess
@@ -44,6 +43,13 @@ import warnings
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
+
+import shared_env
+from shared_env.analysis.io import write_json
 
 #: CPU features that valgrind cannot run: dropped from the children's kernel build.
 VALGRIND_UNSUPPORTED = ("avx512", "evex512", "avx10", "amx", "vaes", "vpclmulqdq", "gfni")
@@ -143,6 +149,7 @@ def per_env_step(short: dict[str, int], long: dict[str, int], steps: int, n: int
 
 
 def child_command(args: argparse.Namespace, which: str, n: int, steps: int, name: str) -> list:
+    """The command of a child that makes ``steps`` steps of ``which`` (ours or cartpole)."""
     return [
         sys.executable, __file__, "--child", which, "--child-n", str(n),
         "--child-steps", str(steps), "--filters", name, "--scenario", args.scenario,
@@ -161,7 +168,14 @@ def counted(command: list, environment: dict[str, str], folder: Path, label: str
     return by_place(object_costs(out))
 
 
-def count_pair(args, which: str, n: int, name: str, environment, folder) -> dict:
+def count_pair(
+    args: argparse.Namespace,
+    which: str,
+    n: int,
+    name: str,
+    environment: dict[str, str],
+    folder: Path,
+) -> dict:
     """Instructions per env-step of one env (``which``: ours or cartpole), by place."""
     short, long = args.warmup, args.warmup + args.steps
     label = f"{which}-{name}-{n}"
@@ -175,12 +189,6 @@ def count_pair(args, which: str, n: int, name: str, environment, folder) -> dict
 
 def run_child(args: argparse.Namespace) -> None:
     """A child's steps (no output): ours or CartPoleVectorEnv, reset, then ``--child-steps``."""
-    import gymnasium as gym  # noqa: PLC0415 - the parent needs neither
-    import numpy as np  # noqa: PLC0415
-    from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv  # noqa: PLC0415
-
-    import shared_env  # noqa: PLC0415
-
     warnings.simplefilter("ignore")
     n = args.child_n
     if args.child == "ours":
@@ -264,10 +272,7 @@ def main(argv: list[str] | None = None) -> None:
             "table": [asdict(count) for count in counts],
             "CartPoleVectorEnv": neighbour,
         }
-        tmp = args.json + ".tmp"
-        with open(tmp, "w") as handle:
-            json.dump(out, handle, indent=1)
-        os.replace(tmp, args.json)
+        write_json(args.json, out)
 
 
 if __name__ == "__main__":
