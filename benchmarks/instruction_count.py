@@ -3,15 +3,17 @@
     python benchmarks/instruction_count.py                    # harmonic filter, N = 1024
     python benchmarks/instruction_count.py --filters harmonic none cbf --sizes 64 1024
     python benchmarks/instruction_count.py --json counts.json # the table as JSON too
+    git worktree add /tmp/old REV && python benchmarks/instruction_count.py --tree /tmp/old
 
 Rates measured in seconds on shared machines move by up to 2x between windows (README, Speed).
 The count of instructions a step executes does not, whatever else the machine is doing: two runs
 of the same tree gave the same count for the compiled kernel and libm to the instruction, and
-for the rest (Python's share varies a little) within 0.3%. So it is the figure by which to compare
-two versions of the kernel when a change is worth a few percent (run this file in a worktree of
-each), and its ratio to CartPoleVectorEnv's count says how much work an env-step is beside
-CartPole's. A count is not a rate: instructions differ in cost (libm's calls above all), and the
-vector env's second thread does not show in it.
+for the rest and CartPoleVectorEnv (Python and NumPy, whose share varies a little) within 0.6%.
+So it is the figure by which to compare two versions of the kernel when a change is worth a few
+percent (``--tree`` counts another checkout, such as a git worktree of an older revision), and
+its ratio to CartPoleVectorEnv's count says how much work an env-step is beside CartPole's. A
+count is not a rate: instructions differ in cost (libm's calls above all), and the vector env's
+second thread does not show in it.
 
 Method. Each count runs a child process (this file with ``--child``) under
 ``valgrind --tool=callgrind`` twice: once with ``--warmup`` steps, once with ``--warmup`` +
@@ -49,7 +51,6 @@ import numpy as np
 from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
 import shared_env
-from shared_env.analysis.io import write_json
 
 #: CPU features that valgrind cannot run: dropped from the children's kernel build.
 VALGRIND_UNSUPPORTED = ("avx512", "evex512", "avx10", "amx", "vaes", "vpclmulqdq", "gfni")
@@ -67,6 +68,20 @@ class Count:
     measurement: str
     total: float
     parts: dict[str, float]
+
+
+def child_environment(tree: str | None) -> dict[str, str]:
+    """The children's environment: a fixed hash seed, OpenBLAS on one thread (its idle threads
+    spin, and their instructions would be counted), a kernel valgrind can run
+    (:func:`host_valgrind_cpu`), and, with ``tree``, that checkout's ``shared_env`` first on
+    the import path."""
+    environment = dict(os.environ, PYTHONHASHSEED="0", OPENBLAS_NUM_THREADS="1")
+    environment.update(host_valgrind_cpu())
+    if tree is not None:
+        environment["PYTHONPATH"] = os.pathsep.join(
+            [str(Path(tree).resolve())] + [p for p in [os.environ.get("PYTHONPATH")] if p]
+        )
+    return environment
 
 
 def valgrind_cpu(features: dict[str, bool], name: str) -> dict[str, str]:
@@ -235,6 +250,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--warmup", type=int, default=20, help="steps before the counted ones")
     parser.add_argument("--steps", type=int, default=20, help="steps counted")
     parser.add_argument("--json", help="write the table to this JSON file too")
+    parser.add_argument("--tree", help="count this checkout's shared_env instead of this one's")
     parser.add_argument("--child", choices=["ours", "cartpole"], help=argparse.SUPPRESS)
     parser.add_argument("--child-n", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--child-steps", type=int, help=argparse.SUPPRESS)
@@ -247,8 +263,10 @@ def main(argv: list[str] | None = None) -> None:
     if args.steps < 1 or args.warmup < 0:
         sys.exit(f"--steps={args.steps} must be >= 1 and --warmup={args.warmup} >= 0")
 
-    environment = dict(os.environ, PYTHONHASHSEED="0", OPENBLAS_NUM_THREADS="1")
-    environment.update(host_valgrind_cpu())
+    if args.tree is not None and not (Path(args.tree) / "shared_env").is_dir():
+        sys.exit(f"--tree={args.tree!r} is not a checkout of shared_env (no shared_env/ in it)")
+    environment = child_environment(args.tree)
+    print(f"shared_env from {args.tree or os.path.dirname(os.path.dirname(shared_env.__file__))}")
     print(f"Compiling the kernel for valgrind ({environment['NUMBA_CPU_NAME']} without AVX-512)")
     subprocess.run(child_command(args, "ours", 1, 1, args.filters[0]), env=environment, check=True)
     counts: list[Count] = []
@@ -264,11 +282,15 @@ def main(argv: list[str] | None = None) -> None:
                 counts.append(Count(f"{name}: vector N={n}", sum(ours.values()), ours))
     print_table(counts, neighbour)
     if args.json:
+        # Here, not at the top: a child may import an older tree's shared_env (--tree).
+        from shared_env.analysis.io import write_json  # noqa: PLC0415
+
         out = {
             "cpu": environment["NUMBA_CPU_NAME"],
             "warmup": args.warmup,
             "steps": args.steps,
             "scenario": args.scenario,
+            "tree": args.tree,
             "table": [asdict(count) for count in counts],
             "CartPoleVectorEnv": neighbour,
         }

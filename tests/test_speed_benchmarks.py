@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -164,3 +165,15 @@ def test_instruction_count_builds_the_kernel_without_avx512():
     assert chosen["NUMBA_CPU_FEATURES"].split(",") == [
         "+avx2", "-avx512f", "-avx512vl", "-evex512", "+fma", "-gfni", "-sse4a", "-vaes",
     ]  # fmt: skip
+
+
+def test_instruction_count_children_import_the_given_tree(tmp_path, monkeypatch):
+    """--tree puts that checkout first on the children's import path, before any PYTHONPATH
+    already set; without it the path is left alone. The counts' fixed settings are there too."""
+    count = load_benchmark("instruction_count")
+    monkeypatch.setenv("PYTHONPATH", "/elsewhere")
+    chosen = count.child_environment(str(tmp_path))
+    assert chosen["PYTHONPATH"].split(os.pathsep) == [str(tmp_path.resolve()), "/elsewhere"]
+    assert chosen["PYTHONHASHSEED"] == "0" and chosen["OPENBLAS_NUM_THREADS"] == "1"
+    assert "NUMBA_CPU_FEATURES" in chosen
+    assert count.child_environment(None)["PYTHONPATH"] == "/elsewhere"
