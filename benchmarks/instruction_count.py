@@ -228,7 +228,7 @@ def run_child(args: argparse.Namespace) -> None:
 def print_table(counts: list[Count], neighbour: dict[int, float]) -> None:
     print(
         f"\n{'measurement':<28} {'instr/env-step':>14} {'kernel':>8} {'libm':>6} {'other':>6}"
-        f" {'CartPoleVectorEnv':>18} {'ratio':>6}"
+        f" {'CartPoleVectorEnv':>18} {'ours/CartPole':>14}"
     )
     for count in counts:
         n = int(count.measurement.rsplit("=", 1)[1])
@@ -236,7 +236,7 @@ def print_table(counts: list[Count], neighbour: dict[int, float]) -> None:
         print(
             f"{count.measurement:<28} {count.total:>14,.0f} {parts[KERNEL]:>8,.0f}"
             f" {parts[LIBM]:>6,.0f} {parts[OTHER]:>6,.0f} {neighbour[n]:>18,.0f}"
-            f" {count.total / neighbour[n]:>5.2f}x"
+            f" {count.total / neighbour[n]:>13.2f}x"
         )
 
 
