@@ -15,6 +15,7 @@ import warnings
 
 import shared_env
 from shared_env.analysis.falsify import falsify
+from shared_env.analysis.machine import machine_line
 
 
 def main() -> None:
@@ -39,6 +40,7 @@ def main() -> None:
         progress=False,
     )
     cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+    print(f"machine: {machine_line()}")
     print(
         f"{args.filter} on {args.scenario}, {args.method}: {result.episodes} episodes "
         f"({result.evaluations} candidates) in {wall:.1f} s wall, {cpu:.1f} s CPU: "

@@ -266,6 +266,12 @@ def main(argv: list[str] | None = None) -> None:
     if args.tree is not None and not (Path(args.tree) / "shared_env").is_dir():
         sys.exit(f"--tree={args.tree!r} is not a checkout of shared_env (no shared_env/ in it)")
     environment = child_environment(args.tree)
+    # Here, not at the top: a child may import an older tree's shared_env (--tree).
+    from shared_env.analysis.io import write_json  # noqa: PLC0415
+    from shared_env.analysis.machine import describe_machine, machine_line  # noqa: PLC0415
+
+    machine = describe_machine()
+    print(f"machine: {machine_line(machine)}")
     print(f"shared_env from {args.tree or os.path.dirname(os.path.dirname(shared_env.__file__))}")
     print(f"Compiling the kernel for valgrind ({environment['NUMBA_CPU_NAME']} without AVX-512)")
     subprocess.run(child_command(args, "ours", 1, 1, args.filters[0]), env=environment, check=True)
@@ -282,11 +288,9 @@ def main(argv: list[str] | None = None) -> None:
                 counts.append(Count(f"{name}: vector N={n}", sum(ours.values()), ours))
     print_table(counts, neighbour)
     if args.json:
-        # Here, not at the top: a child may import an older tree's shared_env (--tree).
-        from shared_env.analysis.io import write_json  # noqa: PLC0415
-
         out = {
             "cpu": environment["NUMBA_CPU_NAME"],
+            "machine": machine,
             "warmup": args.warmup,
             "steps": args.steps,
             "scenario": args.scenario,

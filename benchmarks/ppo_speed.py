@@ -25,6 +25,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 import shared_env
 from agents.sb3 import SB3VecEnv
 from agents.training import choose_threads
+from shared_env.analysis.machine import machine_line
 
 
 class StepTimer(VecEnvWrapper):
@@ -114,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     pendulum = learn_profile(
         DummyVecEnv([lambda: gym.make("Pendulum-v1") for _ in range(n)]), args.steps, args.seed
     )
+    print(f"machine: {machine_line()}")
     print(f"torch threads {torch.get_num_threads()}, {n} envs, {args.steps} PPO steps each\n")
     print(f"{'env':<26}{'steps/s':>10}{'wall s':>9}{'CPU s':>9}{'env s':>8}{'env share':>11}")
     for name, row in (

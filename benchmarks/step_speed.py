@@ -42,6 +42,11 @@ from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
 import shared_env
 
+try:
+    from shared_env.analysis.machine import describe_machine, machine_line
+except ImportError:  # an older tree's shared_env (compare_revisions.py)
+    describe_machine = machine_line = None
+
 #: A rate: env-steps per wall-clock second and per CPU-second.
 Rate = tuple[float, float]
 
@@ -310,6 +315,9 @@ def main(argv: list[str] | None = None) -> None:
         f"{len(cores)} usable cores, envpool {'found' if envpool_maker() else 'not installed'}"
     )
     out: dict = {"cores": len(cores)}
+    if describe_machine is not None:
+        out["machine"] = describe_machine()
+        print(f"machine: {machine_line(out['machine'])}")
     if not args.busy_only:
         rows = speed_table(args)
         print_table(rows)

@@ -28,6 +28,7 @@ import gymnasium as gym
 
 import shared_env
 from shared_env.analysis.benchmark import PRESETS, deterministic_columns, run_sweep
+from shared_env.analysis.machine import machine_line
 from shared_env.cli.benchmark import operator_factory
 
 
@@ -114,6 +115,7 @@ def main(argv: list[str] | None = None) -> None:
         report=False,
     )
     rows_seen: dict[str, str] = {}
+    print(f"machine: {machine_line()}")
     print(f"preset {args.preset!r}, {args.workers} workers")
     for repeat in range(args.repeats):
         for label, factory in ways.items():

@@ -43,6 +43,9 @@ def test_step_speed_table_and_busy_mode(tmp_path, capsys):
         "none: single env",
         "none: vector N=4",
     ]
+    machine = result["machine"]
+    assert machine["usable_cores"] == result["cores"]
+    assert f"machine: {machine['cpu_model']} ({machine['compiled_for']}" in printed
 
 
 def test_step_speed_times_the_envs_of_a_row_in_turn():
