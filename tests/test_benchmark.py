@@ -30,7 +30,11 @@ from shared_env.analysis.benchmark import (
 )
 from shared_env.analysis.metrics import METRICS, Metric, episode_metrics
 from shared_env.analysis.report import (
+    LABEL_STEP,
+    LABEL_TOP,
+    LABEL_WIDTH,
     Z_95,
+    free_label_height,
     markdown_table,
     mean_interval,
     obstacle_radii,
@@ -605,6 +609,26 @@ def test_tradeoff_points_pool_each_filter_and_the_figure_is_a_png():
     assert [(p["filter"], p["variant"]) for p in by_variant] == [("a", "x"), ("a", "y"), ("b", "x")]
     png = tradeoff_figure(rows, ["variant"])
     assert png.startswith(b"\x89PNG") and len(png) > 10_000
+
+
+def test_trade_off_labels_clear_each_other_and_stay_below_the_axes_top():
+    assert free_label_height(0.5, 0.4, []) == 0.4
+    # A label in the way: the next free height above it.
+    assert free_label_height(0.5, 0.4, [(0.6, 0.38)]) == pytest.approx(0.4 + LABEL_STEP)
+    assert free_label_height(0.5, 0.4, [(0.6, 0.42)]) == pytest.approx(0.4 + 2 * LABEL_STEP)
+    # Far enough to the side, no label is in the way.
+    assert free_label_height(0.5, 0.4, [(0.5 + LABEL_WIDTH, 0.4)]) == 0.4
+    # Near the top the label goes below its point instead of over the panel's title.
+    column = [(0.5, LABEL_TOP - k * LABEL_STEP) for k in range(3)]
+    height = free_label_height(0.5, LABEL_TOP - 0.01, column)
+    assert height <= LABEL_TOP
+    assert all(abs(height - y) >= LABEL_STEP for _, y in column)
+    placed: list[tuple[float, float]] = []
+    for _ in range(12):
+        placed.append((0.5, free_label_height(0.5, 0.9, placed)))
+    heights = sorted(y for _, y in placed)
+    assert max(heights) <= LABEL_TOP
+    assert np.all(np.diff(heights) >= LABEL_STEP - 1e-9)
 
 
 def test_a_metric_registered_only_in_this_process_is_refused_by_pool_workers(tmp_path, monkeypatch):

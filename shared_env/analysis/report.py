@@ -396,6 +396,33 @@ def tradeoff_points(
     return points
 
 
+#: Axes-fraction spacing of the trade-off figure's labels, and the highest a label may sit.
+LABEL_STEP = 0.05
+LABEL_WIDTH = 0.3
+LABEL_TOP = 0.95
+
+
+def free_label_height(x: float, y: float, placed: Sequence[tuple[float, float]]) -> float:
+    """The height (axes fraction) nearest above ``y`` at which a label at ``x`` clears the
+    labels already ``placed``, in steps of LABEL_STEP; below ``y`` when that would put it above
+    LABEL_TOP (outside the axes, over the panel's title)."""
+
+    def clear(height: float) -> bool:
+        return all(
+            abs(height - py) >= LABEL_STEP or abs(x - px) >= LABEL_WIDTH for px, py in placed
+        )
+
+    height = y
+    while not clear(height):
+        height += LABEL_STEP
+    if height <= LABEL_TOP:
+        return height
+    height = y - LABEL_STEP
+    while not clear(height):
+        height -= LABEL_STEP
+    return height
+
+
 def tradeoff_figure(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> bytes:
     """PNG: safety against operator authority, one labelled point per filter.
 
@@ -446,14 +473,15 @@ def tradeoff_figure(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> b
                 axis.plot([x], [y], linestyle="none", color=colour, ms=7, marker=markers[k % 12])
                 fx, fy = to_axes.transform((x, y))
                 leftward = fx > 0.7
-                label_x, label_y = (fx - 0.02 if leftward else fx + 0.02), fy - 0.01
-                while any(
-                    abs(label_y - py) < 0.05 and abs(label_x - px) < 0.3 for px, py in placed
-                ):
-                    label_y += 0.05
+                label_x = fx - 0.02 if leftward else fx + 0.02
+                label_y = free_label_height(label_x, fy - 0.01, placed)
                 placed.append((label_x, label_y))
-                moved = label_y > fy + 0.02
-                axis.annotate(
+                moved = abs(label_y - (fy - 0.01)) > 0.03
+                # A straight leader from the label's anchor, not clipped to the label's box or
+                # shrunk (matplotlib's default), and the labels kept out of the constrained
+                # layout (they lie inside the axes): both cost more than the rest of the figure.
+                leader = {"arrowstyle": "-", "color": colour, "lw": 0.5, "patchA": None}
+                label = axis.annotate(
                     point["filter"],
                     (x, y),
                     xytext=(label_x, label_y),
@@ -462,8 +490,9 @@ def tradeoff_figure(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> b
                     color=colour,
                     va="center",
                     ha="right" if leftward else "left",
-                    arrowprops={"arrowstyle": "-", "color": colour, "lw": 0.5} if moved else None,
+                    arrowprops={**leader, "shrinkA": 0, "shrinkB": 0} if moved else None,
                 )
+                label.set_in_layout(False)
         for point in points:
             k = filters.index(point["filter"])
             rate = point["collision_rate"]
