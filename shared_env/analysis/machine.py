@@ -1,10 +1,11 @@
 """The machine a measurement ran on, recorded beside its figures.
 
-A speed figure on these machines depends on the host as much as on the code: the same tree has
-measured 0.75x and 1.10x CartPoleVectorEnv at N = 1024 on two days, and the widest vector
-instructions the compiled kernel may use (AVX2 or AVX-512) differ between hosts of one
-machine kind. So every speed benchmark prints :func:`machine_line` in its header and stores
-:func:`describe_machine` in its JSON, and two tables are compared only on the same CPU model.
+A speed figure depends on the host as much as on the code: the same kernel's serial step at
+N = 1024 took 146 ns per env-step on one host of a machine kind and 189 ns on another, and the
+widest vector instructions the compiled kernel may use (AVX2 or AVX-512) differ between such
+hosts. So every speed benchmark prints :func:`machine_line` in its header (and ``step_speed.py``
+and ``instruction_count.py`` store :func:`describe_machine` in their JSON), and two tables
+compare only when they come from the same CPU model.
 """
 
 from __future__ import annotations
@@ -69,7 +70,7 @@ def describe_machine() -> dict[str, Any]:
 
 def machine_line(machine: dict[str, Any] | None = None) -> str:
     """One header line of :func:`describe_machine`, e.g. ``AMD EPYC (znver3, AVX2), 2 usable
-    cores, numpy 2.3.5, numba 0.68.1``."""
+    cores, numpy 2.4.6, numba 0.68.1``."""
     m = describe_machine() if machine is None else machine
     return (
         f"{m['cpu_model']} ({m['compiled_for']}, {m['vector_isa']}), "

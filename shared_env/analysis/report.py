@@ -476,11 +476,12 @@ def tradeoff_figure(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> b
                 label_x = fx - 0.02 if leftward else fx + 0.02
                 label_y = free_label_height(label_x, fy - 0.01, placed)
                 placed.append((label_x, label_y))
-                moved = abs(label_y - (fy - 0.01)) > 0.03
+                moved = abs(label_y - (fy - 0.01)) > 0.03  # moved a LABEL_STEP or more
                 # A straight leader from the label's anchor, not clipped to the label's box or
                 # shrunk (matplotlib's default), and the labels kept out of the constrained
                 # layout (they lie inside the axes): both cost more than the rest of the figure.
-                leader = {"arrowstyle": "-", "color": colour, "lw": 0.5, "patchA": None}
+                leader = {"arrowstyle": "-", "color": colour, "lw": 0.5}
+                leader.update(patchA=None, shrinkA=0, shrinkB=0)
                 label = axis.annotate(
                     point["filter"],
                     (x, y),
@@ -490,7 +491,7 @@ def tradeoff_figure(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> b
                     color=colour,
                     va="center",
                     ha="right" if leftward else "left",
-                    arrowprops={**leader, "shrinkA": 0, "shrinkB": 0} if moved else None,
+                    arrowprops=leader if moved else None,
                 )
                 label.set_in_layout(False)
         for point in points:
