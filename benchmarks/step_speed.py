@@ -13,7 +13,10 @@ usable cores). These machines are shared and noisy, so the ratio beside the neig
 figure to read, and the envs of a row are timed interleaved: each repeat gives every env its
 ``--seconds`` window in ``--slices`` slices, taken in turn (ours, then each neighbour, then ours
 again), so that a change of the machine's load falls on all of them alike. Each rate is the best
-of ``--repeats`` such runs. Two rate columns: env-steps per wall-clock second, and env-steps per
+of ``--repeats`` such runs; with two or more, each ratio is followed by its range and median
+over the runs (each run's ratio from rates measured interleaved in that run), which on a noisy
+machine is the figure to hold against a target: the best rates of different runs can come
+from different windows. Two rate columns: env-steps per wall-clock second, and env-steps per
 CPU-second of the process (all its threads), the per-core figure. Actions are constant (0 for
 CartPole, straight ahead for SharedControl), so the envs reset as their episodes end, inside the
 timing.
@@ -34,7 +37,7 @@ import sys
 import time
 import warnings
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import gymnasium as gym
 import numpy as np
@@ -128,24 +131,40 @@ def envpool_maker() -> Callable[[int], object] | None:
 
 @dataclass
 class Row:
-    """One measurement: ours beside each neighbour, each (steps/s, steps per CPU-s)."""
+    """One measurement: ours beside each neighbour, each (steps/s, steps per CPU-s), the best of
+    the repeats; ``repeat_ratios``: our wall-clock rate over each neighbour's in each repeat."""
 
     measurement: str
     ours: Rate
     neighbours: dict[str, Rate]
+    repeat_ratios: dict[str, list[float]] = field(default_factory=dict)
 
 
 def best(rates: list[Rate]) -> Rate:
     return max(r[0] for r in rates), max(r[1] for r in rates)
 
 
-def measure(blocks: dict[str, Block], args: argparse.Namespace) -> dict[str, Rate]:
-    """``args.repeats`` interleaved runs (:func:`timed_interleaved`); the best rate of each."""
+def repeat_ratios(results: dict[str, list[Rate]]) -> dict[str, list[float]]:
+    """Our wall-clock rate over each neighbour's, repeat by repeat (``results["ours"]`` and the
+    neighbours' lists hold one rate per repeat, measured interleaved in that repeat)."""
+    ours = results["ours"]
+    return {
+        name: [o[0] / r[0] for o, r in zip(ours, rates, strict=True)]
+        for name, rates in results.items()
+        if name != "ours"
+    }
+
+
+def measure(
+    blocks: dict[str, Block], args: argparse.Namespace
+) -> tuple[dict[str, Rate], dict[str, list[float]]]:
+    """``args.repeats`` interleaved runs (:func:`timed_interleaved`): the best rate of each
+    block, and the ratios of ours to each neighbour per run (:func:`repeat_ratios`)."""
     results: dict[str, list[Rate]] = {name: [] for name in blocks}
     for _ in range(args.repeats):
         for name, rate in timed_interleaved(blocks, args.seconds, args.slices).items():
             results[name].append(rate)
-    return {name: best(rates) for name, rates in results.items()}
+    return {name: best(rates) for name, rates in results.items()}, repeat_ratios(results)
 
 
 def vector_cases(
@@ -194,22 +213,23 @@ def speed_table(args: argparse.Namespace) -> list[Row]:
     rows = []
     for filter_name in args.filters:
         blocks, envs = single_cases(args.scenario, filter_name)
-        result = measure(blocks, args)
+        result, ratios = measure(blocks, args)
         close_all(envs)
         ours = result.pop("ours")
-        rows.append(Row(f"{filter_name}: single env", ours, result))
+        rows.append(Row(f"{filter_name}: single env", ours, result, ratios))
         for n in args.sizes:
             blocks, envs = vector_cases(n, args.scenario, filter_name, make_envpool)
-            result = measure(blocks, args)
+            result, ratios = measure(blocks, args)
             ours = result.pop("ours")
-            rows.append(Row(f"{filter_name}: vector N={n}", ours, result))
+            rows.append(Row(f"{filter_name}: vector N={n}", ours, result, ratios))
             close_all(envs)
         for n in args.threading_sizes if filter_name == args.filters[0] else []:
             for parallel in (False, True):
                 blocks, envs = vector_cases(n, args.scenario, filter_name, None, parallel=parallel)
-                result = measure(blocks, args)
+                result, ratios = measure(blocks, args)
                 ours = result.pop("ours")
-                rows.append(Row(f"{filter_name}: vector N={n} parallel={parallel}", ours, result))
+                label = f"{filter_name}: vector N={n} parallel={parallel}"
+                rows.append(Row(label, ours, result, ratios))
                 close_all(envs)
     return rows
 
@@ -260,12 +280,20 @@ def busy_table(args: argparse.Namespace) -> list[dict]:
     return rows
 
 
+def ratio_spread(ratios: list[float]) -> str:
+    """``"; per repeat 0.80-1.15x, median 0.99x"`` for two or more repeats, else ``""``."""
+    if len(ratios) < 2:
+        return ""
+    return f"; per repeat {min(ratios):.2f}-{max(ratios):.2f}x, median {np.median(ratios):.2f}x"
+
+
 def print_table(rows: list[Row]) -> None:
     print(f"{'measurement':<40}{'ours/s':>12}{'per CPU-s':>12}   neighbour: rate/s (ratio)")
     for row in rows:
         parts = []
         for name, rate in row.neighbours.items():
-            parts.append(f"{name} {rate[0]:,.0f} ({row.ours[0] / rate[0]:.2f}x)")
+            spread = ratio_spread(row.repeat_ratios.get(name, []))
+            parts.append(f"{name} {rate[0]:,.0f} ({row.ours[0] / rate[0]:.2f}x{spread})")
         ours = f"{row.ours[0]:>12,.0f}{row.ours[1]:>12,.0f}"
         print(f"{row.measurement:<40}{ours}   " + "; ".join(parts))
 

@@ -39,6 +39,9 @@ def test_step_speed_table_and_busy_mode(tmp_path, capsys):
     assert names == ["none: single env", "none: vector N=4"]
     for row in result["table"]:
         assert row["ours"][0] > 0 and all(rate[0] > 0 for rate in row["neighbours"].values())
+        assert {
+            name: len(ratios) for name, ratios in row["repeat_ratios"].items()
+        } == dict.fromkeys(row["neighbours"], 1)
     assert [row["measurement"] for row in result["busy"]] == [
         "none: single env",
         "none: vector N=4",
@@ -46,6 +49,26 @@ def test_step_speed_table_and_busy_mode(tmp_path, capsys):
     machine = result["machine"]
     assert machine["usable_cores"] == result["cores"]
     assert f"machine: {machine['cpu_model']} ({machine['compiled_for']}" in printed
+
+
+def test_step_speed_reports_the_ratio_of_each_repeat(capsys):
+    step_speed = load_benchmark("step_speed")
+    results = {
+        "ours": [(10.0, 5.0), (6.0, 3.0), (9.0, 4.0)],
+        "CartPoleVectorEnv": [(8.0, 8.0), (10.0, 10.0), (9.0, 9.0)],
+    }
+    ratios = step_speed.repeat_ratios(results)
+    assert ratios == {"CartPoleVectorEnv": [1.25, 0.6, 1.0]}
+    assert step_speed.ratio_spread(ratios["CartPoleVectorEnv"]) == (
+        "; per repeat 0.60-1.25x, median 1.00x"
+    )
+    assert step_speed.ratio_spread([1.3]) == ""
+    best = {name: step_speed.best(rates) for name, rates in results.items()}
+    row = step_speed.Row("harmonic: vector N=4", best.pop("ours"), best, ratios)
+    step_speed.print_table([row])
+    printed = capsys.readouterr().out
+    # The best rates (1.00x) come from different repeats; the repeats' own ratios say more.
+    assert "CartPoleVectorEnv 10 (1.00x; per repeat 0.60-1.25x, median 1.00x)" in printed
 
 
 def test_step_speed_times_the_envs_of_a_row_in_turn():
