@@ -59,6 +59,25 @@ def test_filter_step_fields_are_the_tables_filter_diagnostics():
     assert step.zone == "safe" and step.active_obstacle == -1 and step.feasible
 
 
+def test_a_direct_filter_call_returns_a_filter_step_equal_to_one_built_by_init():
+    from shared_env.filters.base import FILTER_STEP_FIELDS, RobotState
+    from shared_env.scenarios import make_scenario
+
+    episode = make_scenario("paper-single").sample(np.random.default_rng(0))
+    harmonic = HarmonicFilter()
+    start = RobotState(*episode.start, harmonic.config.robot.v, 0.0, 0.0)
+    harmonic.reset(episode, start, None)
+    steps = [harmonic(start, u_h, harmonic.config.dt)[1] for u_h in (0.3, -0.2, 0.0)]
+    for step in steps:
+        assert set(vars(step)) == set(FILTER_STEP_FIELDS)
+        built = FilterStep(**{name: getattr(step, name) for name in FILTER_STEP_FIELDS})
+        assert step == built and repr(step) == repr(built) and hash(step) == hash(built)
+        assert dataclasses.asdict(step) == dataclasses.asdict(built)
+        assert dataclasses.replace(step, k_s=0.5).k_s == 0.5
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            step.k_s = 0.5
+
+
 @pytest.mark.parametrize("k", [0, 1, 3, 5])
 def test_observation_spec_matches_the_env(k):
     env = shared_env.SharedControlEnv(

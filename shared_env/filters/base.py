@@ -64,6 +64,20 @@ def _filter_step_class() -> type:
 #: after omega and u_h are the filter diagnostics of :data:`shared_env.sim.layout.OUTPUTS`.
 FilterStep = _filter_step_class()
 
+#: FilterStep's field names, in order.
+FILTER_STEP_FIELDS = tuple(f.name for f in dataclasses.fields(FilterStep))
+
+
+def filter_step_of(values: dict[str, Any]) -> Any:
+    """``FilterStep(**values)`` for a dict that holds every field (:data:`FILTER_STEP_FIELDS`),
+    made without the frozen class's ``__init__``, which sets each field through
+    ``object.__setattr__`` (2.7 us of a direct filter call's 8 us against 0.3 us): the instance
+    is equal to ``FilterStep(**values)``, has the same repr and hash and stays frozen. The
+    values are taken as given, in the types of the fields."""
+    step = object.__new__(FilterStep)
+    step.__dict__.update(values)
+    return step
+
 
 @runtime_checkable
 class SafetyFilter(Protocol):

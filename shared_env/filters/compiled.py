@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from shared_env.config import EnvConfig
-from shared_env.filters.base import FilterStep, RobotState
+from shared_env.filters.base import FilterStep, RobotState, filter_step_of
 from shared_env.scenarios import Episode
 from shared_env.sim.jit import direct
 from shared_env.sim.layout import (
@@ -123,10 +123,7 @@ def filter_step_from_outputs(
 ) -> FilterStep:
     """Build a FilterStep from a kernel output row (its fields are the table's filter outputs,
     each read as the info reads its kind)."""
-    values = read_outputs(out.tolist(), _STEP_FIELDS)
-    return FilterStep(
-        omega=float(omega),
-        u_h=u_h,
-        goal_point=(float(fstate[_GOAL_X]), float(fstate[_GOAL_Y])),
-        **values,
-    )
+    values = {"omega": float(omega), "u_h": u_h}
+    values.update(read_outputs(out.tolist(), _STEP_FIELDS))
+    values["goal_point"] = (float(fstate[_GOAL_X]), float(fstate[_GOAL_Y]))
+    return filter_step_of(values)
