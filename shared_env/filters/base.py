@@ -68,12 +68,12 @@ FilterStep = _filter_step_class()
 FILTER_STEP_FIELDS = tuple(f.name for f in dataclasses.fields(FilterStep))
 
 
-def filter_step_of(values: dict[str, Any]) -> Any:
+def filter_step_of(values: dict[str, Any]) -> FilterStep:
     """``FilterStep(**values)`` for a dict that holds every field (:data:`FILTER_STEP_FIELDS`),
     made without the frozen class's ``__init__``, which sets each field through
-    ``object.__setattr__`` (2.7 us of a direct filter call's 8 us against 0.3 us): the instance
-    is equal to ``FilterStep(**values)``, has the same repr and hash and stays frozen. The
-    values are taken as given, in the types of the fields."""
+    ``object.__setattr__``: 2.3 us here against 0.4 us, in a direct filter call of 8 us. The
+    instance is equal to ``FilterStep(**values)``, has the same repr and hash and stays frozen.
+    The values are taken as given, in the types of the fields."""
     step = object.__new__(FilterStep)
     step.__dict__.update(values)
     return step
