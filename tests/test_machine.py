@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 from shared_env.analysis.machine import (
+    compiled_features,
     cpu_model,
     describe_machine,
     machine_line,
@@ -34,6 +35,17 @@ def test_widest_vector_isa_prefers_the_widest_enabled_set():
     assert widest_vector_isa({"avx512f": False, "avx2": True, "avx": True}) == "AVX2"
     assert widest_vector_isa({"sse4.2": True}) == "SSE4.2"
     assert widest_vector_isa({}) == "none"
+
+
+def test_compiled_features_apply_numba_cpu_features_overrides():
+    host = {"avx512f": True, "avx2": True}
+    assert compiled_features(host, "") == host
+    assert compiled_features(host, "-avx512f, +fma") == {
+        "avx512f": False,
+        "avx2": True,
+        "fma": True,
+    }
+    assert widest_vector_isa(compiled_features(host, "-avx512f")) == "AVX2"
 
 
 def test_describe_machine_is_json_ready_and_names_the_compile_target(monkeypatch):

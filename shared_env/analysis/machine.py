@@ -43,10 +43,19 @@ def widest_vector_isa(features: dict[str, bool]) -> str:
     return "none"
 
 
+def compiled_features(host: dict[str, bool], overrides: str) -> dict[str, bool]:
+    """The CPU features numba compiles for: the host's, with ``NUMBA_CPU_FEATURES``-style
+    ``overrides`` (``"+avx2,-avx512f"``) applied."""
+    features = dict(host)
+    for flag in filter(None, (part.strip() for part in overrides.split(","))):
+        features[flag[1:]] = flag[0] == "+"
+    return features
+
+
 def describe_machine() -> dict[str, Any]:
     """The host as a JSON-ready dict: CPU model, the CPU and widest vector instruction set numba
-    compiles the kernel for (``NUMBA_CPU_NAME`` overrides the name), usable cores, and the
-    versions of Python, NumPy, numba and gymnasium."""
+    compiles the kernel for (``NUMBA_CPU_NAME`` and ``NUMBA_CPU_FEATURES`` override the host's),
+    usable cores, and the versions of Python, NumPy, numba and gymnasium."""
     import gymnasium  # noqa: PLC0415 - imported when asked, as the others
     import llvmlite.binding as llvm  # noqa: PLC0415
     import numba  # noqa: PLC0415
@@ -54,7 +63,8 @@ def describe_machine() -> dict[str, Any]:
 
     from shared_env.sim.threads import usable_cores  # noqa: PLC0415 - imports numba
 
-    features = dict(llvm.get_host_cpu_features())
+    host = dict(llvm.get_host_cpu_features())
+    features = compiled_features(host, os.environ.get("NUMBA_CPU_FEATURES", ""))
     return {
         "cpu_model": cpu_model(),
         "compiled_for": os.environ.get("NUMBA_CPU_NAME") or llvm.get_host_cpu_name(),

@@ -474,14 +474,21 @@ def tradeoff_figure(rows: Sequence[Mapping[str, Any]], axes: Sequence[str]) -> b
                 fx, fy = to_axes.transform((x, y))
                 leftward = fx > 0.7
                 label_x = fx - 0.02 if leftward else fx + 0.02
-                label_y = free_label_height(label_x, fy - 0.01, placed)
+                anchor_y = fy - 0.01
+                label_y = free_label_height(label_x, anchor_y, placed)
                 placed.append((label_x, label_y))
-                moved = abs(label_y - (fy - 0.01)) > 0.03  # moved a LABEL_STEP or more
+                moved = abs(label_y - anchor_y) > LABEL_STEP / 2  # moved by a LABEL_STEP or more
                 # A straight leader from the label's anchor, not clipped to the label's box or
                 # shrunk (matplotlib's default), and the labels kept out of the constrained
                 # layout (they lie inside the axes): both cost more than the rest of the figure.
-                leader = {"arrowstyle": "-", "color": colour, "lw": 0.5}
-                leader.update(patchA=None, shrinkA=0, shrinkB=0)
+                leader = {
+                    "arrowstyle": "-",
+                    "color": colour,
+                    "lw": 0.5,
+                    "patchA": None,
+                    "shrinkA": 0,
+                    "shrinkB": 0,
+                }
                 label = axis.annotate(
                     point["filter"],
                     (x, y),
