@@ -611,12 +611,15 @@ def advance(i: int, u_h: float, omega_command: float, a, defer_bearings: bool) -
     are computed in a loop of their own (which takes the minima over the obstacles again), run
     only when some obstacle is that near: inlined into
     the loop over the obstacles, their code (four libm calls) made that loop three times slower
-    even though it almost never ran.
+    even though it almost never ran. The env's rows are taken once, at the top: indexing the
+    3-d arrays by (i, j) inside the loops over the obstacles cost 31 more instructions per
+    env-step (``benchmarks/instruction_count.py``: 1,302 against 1,271 in the kernel).
     """
-    fstate = a.fstate
-    istate = a.istate
-    obstacles = a.obstacles
-    scratch = a.scratch
+    fs = a.fstate[i]
+    ist = a.istate[i]
+    obstacles = a.obstacles[i]
+    d_true = a.scratch[i, D_TRUE]
+    d_arc = a.scratch[i, D_ARC]
     rng = a.rng
     params = a.params
     out = a.outputs[i]
@@ -624,33 +627,31 @@ def advance(i: int, u_h: float, omega_command: float, a, defer_bearings: bool) -
     out[O.U_H] = u_h
     out[O.OMEGA_CMD] = omega_command
     omega = actuator_lag(
-        fstate[i, S.OMEGA], saturate(omega_command, params[P.OMEGA_MAX]), params[P.TAU], dt
+        fs[S.OMEGA], saturate(omega_command, params[P.OMEGA_MAX]), params[P.TAU], dt
     )
     v = params[P.V]
     if params[P.SPEED_STD] > 0.0:
         v = min(params[P.V_MAX], max(0.0, v + params[P.SPEED_STD] * next_normal(rng, i)))
-    x0 = fstate[i, S.X]
-    y0 = fstate[i, S.Y]
-    theta0 = fstate[i, S.THETA]
-    x, y, theta, cos_t, sin_t = arc_step_rotated(
-        x0, y0, theta0, fstate[i, S.COS], fstate[i, S.SIN], v, omega, dt
-    )
+    x0 = fs[S.X]
+    y0 = fs[S.Y]
+    theta0 = fs[S.THETA]
+    x, y, theta, cos_t, sin_t = arc_step_rotated(x0, y0, theta0, fs[S.COS], fs[S.SIN], v, omega, dt)
     theta = wrap_angle(theta)
-    n = istate[i, I.N_OBSTACLES]
+    n = ist[I.N_OBSTACLES]
     reach = 2.0 * v * dt
     arc_clearance = math.inf
     arc_center = math.inf
     clearance = math.inf
     near = False
     for j in range(n):
-        r_o = obstacles[i, j, OB_RO]
-        dx = x - obstacles[i, j, OB_X]
-        dy = y - obstacles[i, j, OB_Y]
+        r_o = obstacles[j, OB_RO]
+        dx = x - obstacles[j, OB_X]
+        dy = y - obstacles[j, OB_Y]
         d_end = math.sqrt(dx * dx + dy * dy)
-        d_min = min(scratch[i, D_TRUE, j], d_end)
+        d_min = min(d_true[j], d_end)
         near = near | (d_min - r_o < reach)
-        scratch[i, D_ARC, j] = d_min
-        scratch[i, D_TRUE, j] = d_end
+        d_arc[j] = d_min
+        d_true[j] = d_end
         clearance = min(clearance, d_end - r_o)
         arc_center = min(arc_center, d_min)
         arc_clearance = min(arc_clearance, d_min - r_o)
@@ -658,27 +659,27 @@ def advance(i: int, u_h: float, omega_command: float, a, defer_bearings: bool) -
         arc_center = math.inf
         arc_clearance = math.inf
         for j in range(n):
-            if scratch[i, D_ARC, j] - obstacles[i, j, OB_RO] < reach:
-                scratch[i, D_ARC, j] = arc_min_distance(
-                    x0, y0, theta0, v, omega, dt, obstacles[i, j, OB_X], obstacles[i, j, OB_Y]
+            if d_arc[j] - obstacles[j, OB_RO] < reach:
+                d_arc[j] = arc_min_distance(
+                    x0, y0, theta0, v, omega, dt, obstacles[j, OB_X], obstacles[j, OB_Y]
                 )
-            d_min = scratch[i, D_ARC, j]
+            d_min = d_arc[j]
             arc_center = min(arc_center, d_min)
-            arc_clearance = min(arc_clearance, d_min - obstacles[i, j, OB_RO])
-    fstate[i, S.X] = x
-    fstate[i, S.Y] = y
-    fstate[i, S.THETA] = theta
-    fstate[i, S.COS] = cos_t
-    fstate[i, S.SIN] = sin_t
-    fstate[i, S.OMEGA] = omega
-    fstate[i, S.V] = v
-    t = fstate[i, S.T] + dt
-    fstate[i, S.T] = t
-    step = istate[i, I.STEP] + 1
-    istate[i, I.STEP] = step
+            arc_clearance = min(arc_clearance, d_min - obstacles[j, OB_RO])
+    fs[S.X] = x
+    fs[S.Y] = y
+    fs[S.THETA] = theta
+    fs[S.COS] = cos_t
+    fs[S.SIN] = sin_t
+    fs[S.OMEGA] = omega
+    fs[S.V] = v
+    t = fs[S.T] + dt
+    fs[S.T] = t
+    step = ist[I.STEP] + 1
+    ist[I.STEP] = step
 
-    tdx = fstate[i, S.TARGET_X] - x
-    tdy = fstate[i, S.TARGET_Y] - y
+    tdx = fs[S.TARGET_X] - x
+    tdy = fs[S.TARGET_Y] - y
     target_distance = math.sqrt(tdx * tdx + tdy * tdy)
     collision = arc_clearance < 0.0
     success = (not collision) and target_distance < params[P.TARGET_RADIUS]
@@ -688,20 +689,15 @@ def advance(i: int, u_h: float, omega_command: float, a, defer_bearings: bool) -
     y_hi = max(y0, y)
     step_length = v * dt
     near_wall = (
-        x_lo - fstate[i, S.XMIN] < step_length
-        or fstate[i, S.XMAX] - x_hi < step_length
-        or y_lo - fstate[i, S.YMIN] < step_length
-        or fstate[i, S.YMAX] - y_hi < step_length
+        x_lo - fs[S.XMIN] < step_length
+        or fs[S.XMAX] - x_hi < step_length
+        or y_lo - fs[S.YMIN] < step_length
+        or fs[S.YMAX] - y_hi < step_length
     )
     if near_wall:
         # The arc may bulge past a wall and come back within the step: check its extent.
         x_lo, x_hi, y_lo, y_hi = arc_extent(x0, y0, theta0, v, omega, dt)
-    out_of_bounds = (
-        x_lo < fstate[i, S.XMIN]
-        or x_hi > fstate[i, S.XMAX]
-        or y_lo < fstate[i, S.YMIN]
-        or y_hi > fstate[i, S.YMAX]
-    )
+    out_of_bounds = x_lo < fs[S.XMIN] or x_hi > fs[S.XMAX] or y_lo < fs[S.YMIN] or y_hi > fs[S.YMAX]
     invalid = not (
         math.isfinite(x) and math.isfinite(y) and math.isfinite(theta) and math.isfinite(omega)
     )
@@ -735,13 +731,13 @@ def advance(i: int, u_h: float, omega_command: float, a, defer_bearings: bool) -
     r_time = -params[P.W_TIME] * dt
     kind = int(params[P.REWARD])
     if kind == REWARD_OPERATOR:
-        r_progress = params[P.W_PROGRESS] * (fstate[i, S.PREV_TARGET_DIST] - target_distance)
+        r_progress = params[P.W_PROGRESS] * (fs[S.PREV_TARGET_DIST] - target_distance)
         r_reach = params[P.W_REACH] if success else 0.0
         r_collision = -params[P.W_COLLISION] if collision else 0.0
         r_oob = -params[P.W_OOB] if out_of_bounds else 0.0
         r_intervention = -params[P.W_INTERVENTION] * (omega - u_h) ** 2 * dt
     elif kind == REWARD_ADVERSARY:
-        previous = fstate[i, S.PREV_CLEARANCE]
+        previous = fs[S.PREV_CLEARANCE]
         if n > 0:
             r_closing = params[P.W_CLOSING] * (previous - clearance)
         r_collision = params[P.W_COLLISION] if collision else 0.0
@@ -756,8 +752,8 @@ def advance(i: int, u_h: float, omega_command: float, a, defer_bearings: bool) -
     out[O.R_INTERVENTION] = r_intervention
     out[O.R_CLOSING] = r_closing
     out[O.REWARD] = r_progress + r_reach + r_collision + r_oob + r_time + r_intervention + r_closing
-    fstate[i, S.PREV_TARGET_DIST] = target_distance
-    fstate[i, S.PREV_CLEARANCE] = clearance
+    fs[S.PREV_TARGET_DIST] = target_distance
+    fs[S.PREV_CLEARANCE] = clearance
     write_observation_at(i, a, defer_bearings, target_distance)
 
 
