@@ -49,6 +49,10 @@ try:
     from shared_env.analysis.machine import describe_machine, machine_line
 except ImportError:  # an older tree's shared_env (compare_revisions.py)
     describe_machine = machine_line = None
+try:
+    from shared_env.analysis import capacity
+except ImportError:  # an older tree's shared_env (compare_revisions.py)
+    capacity = None
 
 #: A rate: env-steps per wall-clock second and per CPU-second.
 Rate = tuple[float, float]
@@ -94,12 +98,25 @@ def vector_block(env, actions) -> Block:
     return block
 
 
-def timed_interleaved(blocks: dict[str, Block], seconds: float, slices: int) -> dict[str, Rate]:
+#: What the machine gave during a run: ``{"cores": [...], "memory_gbps": [...]}``, one value of
+#: each per round of slices (:func:`timed_interleaved`).
+Capacity = dict[str, list[float]]
+
+
+def timed_interleaved(
+    blocks: dict[str, Block], seconds: float, slices: int, machine: Capacity | None = None
+) -> dict[str, Rate]:
     """Each block run for ``seconds`` in all, in ``slices`` slices taken in turn; the two rates
-    of each (env-steps per wall-clock second and per CPU-second of the process)."""
+    of each (env-steps per wall-clock second and per CPU-second of the process). With a dict
+    ``machine``, after each round of slices the cores the machine gave two or more threads and
+    the rate at which one thread streamed memory (:mod:`shared_env.analysis.capacity`, about
+    10 ms together) are appended to its lists ``"cores"`` and ``"memory_gbps"``."""
     steps = dict.fromkeys(blocks, 0)
     wall = dict.fromkeys(blocks, 0.0)
     cpu = dict.fromkeys(blocks, 0.0)
+    threads = max(2, len(usable_cores()))
+    probing = machine is not None and capacity is not None
+    buffer = capacity.memory_buffer() if probing else None
     for _ in range(slices):
         for name, block in blocks.items():
             made = 0
@@ -109,6 +126,9 @@ def timed_interleaved(blocks: dict[str, Block], seconds: float, slices: int) -> 
             wall[name] += time.perf_counter() - wall0
             cpu[name] += time.process_time() - cpu0
             steps[name] += made
+        if probing:
+            machine.setdefault("cores", []).append(capacity.delivered_cores(threads))
+            machine.setdefault("memory_gbps", []).append(capacity.memory_bandwidth(buffer))
     return {name: (steps[name] / wall[name], steps[name] / max(cpu[name], 1e-9)) for name in blocks}
 
 
@@ -132,12 +152,17 @@ def envpool_maker() -> Callable[[int], object] | None:
 @dataclass
 class Row:
     """One measurement: ours beside each neighbour, each (steps/s, steps per CPU-s), the best of
-    the repeats; ``repeat_ratios``: our wall-clock rate over each neighbour's in each repeat."""
+    the repeats; ``repeat_ratios``: our wall-clock rate over each neighbour's in each repeat;
+    ``cores`` and ``memory_gbps``: in each repeat, the medians of the cores the machine gave two
+    threads and of the GB/s one thread streamed, between its slices (:func:`timed_interleaved`;
+    empty with an older tree's ``shared_env``)."""
 
     measurement: str
     ours: Rate
     neighbours: dict[str, Rate]
     repeat_ratios: dict[str, list[float]] = field(default_factory=dict)
+    cores: list[float] = field(default_factory=list)
+    memory_gbps: list[float] = field(default_factory=list)
 
 
 def best(rates: list[Rate]) -> Rate:
@@ -157,14 +182,20 @@ def repeat_ratios(results: dict[str, list[Rate]]) -> dict[str, list[float]]:
 
 def measure(
     blocks: dict[str, Block], args: argparse.Namespace
-) -> tuple[dict[str, Rate], dict[str, list[float]]]:
+) -> tuple[dict[str, Rate], dict[str, list[float]], Capacity]:
     """``args.repeats`` interleaved runs (:func:`timed_interleaved`): the best rate of each
-    block, and the ratios of ours to each neighbour per run (:func:`repeat_ratios`)."""
+    block, the ratios of ours to each neighbour per run (:func:`repeat_ratios`), and per run
+    the medians of what the machine gave between its slices (``"cores"``, ``"memory_gbps"``)."""
     results: dict[str, list[Rate]] = {name: [] for name in blocks}
+    machine: Capacity = {}
     for _ in range(args.repeats):
-        for name, rate in timed_interleaved(blocks, args.seconds, args.slices).items():
+        rounds: Capacity = {}
+        for name, rate in timed_interleaved(blocks, args.seconds, args.slices, rounds).items():
             results[name].append(rate)
-    return {name: best(rates) for name, rates in results.items()}, repeat_ratios(results)
+        for key, values in rounds.items():
+            machine.setdefault(key, []).append(float(np.median(values)))
+    best_rates = {name: best(rates) for name, rates in results.items()}
+    return best_rates, repeat_ratios(results), machine
 
 
 def vector_cases(
@@ -213,23 +244,23 @@ def speed_table(args: argparse.Namespace) -> list[Row]:
     rows = []
     for filter_name in args.filters:
         blocks, envs = single_cases(args.scenario, filter_name)
-        result, ratios = measure(blocks, args)
+        result, ratios, machine = measure(blocks, args)
         close_all(envs)
         ours = result.pop("ours")
-        rows.append(Row(f"{filter_name}: single env", ours, result, ratios))
+        rows.append(Row(f"{filter_name}: single env", ours, result, ratios, **machine))
         for n in args.sizes:
             blocks, envs = vector_cases(n, args.scenario, filter_name, make_envpool)
-            result, ratios = measure(blocks, args)
+            result, ratios, machine = measure(blocks, args)
             ours = result.pop("ours")
-            rows.append(Row(f"{filter_name}: vector N={n}", ours, result, ratios))
+            rows.append(Row(f"{filter_name}: vector N={n}", ours, result, ratios, **machine))
             close_all(envs)
         for n in args.threading_sizes if filter_name == args.filters[0] else []:
             for parallel in (False, True):
                 blocks, envs = vector_cases(n, args.scenario, filter_name, None, parallel=parallel)
-                result, ratios = measure(blocks, args)
+                result, ratios, machine = measure(blocks, args)
                 ours = result.pop("ours")
                 label = f"{filter_name}: vector N={n} parallel={parallel}"
-                rows.append(Row(label, ours, result, ratios))
+                rows.append(Row(label, ours, result, ratios, **machine))
                 close_all(envs)
     return rows
 
@@ -287,6 +318,24 @@ def ratio_spread(ratios: list[float]) -> str:
     return f"; per repeat {min(ratios):.2f}-{max(ratios):.2f}x, median {np.median(ratios):.2f}x"
 
 
+def machine_spread(cores: list[float], memory_gbps: list[float]) -> str:
+    """``"; cores 1.52-1.98 (median 1.95), memory 10.1-17.9 GB/s (median 16.2)"``: what the
+    machine gave over the repeats (one value each, or nothing without figures)."""
+
+    def spread(values: list[float], unit: str) -> str:
+        if len(values) == 1:
+            return f"{values[0]:.2f}{unit}"
+        low, high, middle = min(values), max(values), float(np.median(values))
+        return f"{low:.2f}-{high:.2f}{unit} (median {middle:.2f})"
+
+    parts = []
+    if cores:
+        parts.append(f"cores {spread(cores, '')}")
+    if memory_gbps:
+        parts.append(f"memory {spread(memory_gbps, ' GB/s')}")
+    return "; " + ", ".join(parts) if parts else ""
+
+
 def print_table(rows: list[Row]) -> None:
     print(f"{'measurement':<40}{'ours/s':>12}{'per CPU-s':>12}   neighbour: rate/s (ratio)")
     for row in rows:
@@ -295,7 +344,8 @@ def print_table(rows: list[Row]) -> None:
             spread = ratio_spread(row.repeat_ratios.get(name, []))
             parts.append(f"{name} {rate[0]:,.0f} ({row.ours[0] / rate[0]:.2f}x{spread})")
         ours = f"{row.ours[0]:>12,.0f}{row.ours[1]:>12,.0f}"
-        print(f"{row.measurement:<40}{ours}   " + "; ".join(parts))
+        machine = machine_spread(row.cores, row.memory_gbps)
+        print(f"{row.measurement:<40}{ours}   " + "; ".join(parts) + machine)
 
 
 def print_busy(rows: list[dict], core: int) -> None:

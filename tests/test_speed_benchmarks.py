@@ -42,6 +42,10 @@ def test_step_speed_table_and_busy_mode(tmp_path, capsys):
         assert {
             name: len(ratios) for name, ratios in row["repeat_ratios"].items()
         } == dict.fromkeys(row["neighbours"], 1)
+        # One repeat: the medians of what the machine gave over its slices.
+        assert len(row["cores"]) == 1 and 0.0 < row["cores"][0] <= max(2, result["cores"])
+        assert len(row["memory_gbps"]) == 1 and row["memory_gbps"][0] > 0.0
+    assert "; cores " in printed and " GB/s" in printed
     assert [row["measurement"] for row in result["busy"]] == [
         "none: single env",
         "none: vector N=4",
@@ -63,6 +67,11 @@ def test_step_speed_reports_the_ratio_of_each_repeat(capsys):
         "; per repeat 0.60-1.25x, median 1.00x"
     )
     assert step_speed.ratio_spread([1.3]) == ""
+    assert step_speed.machine_spread([1.9, 1.2, 2.0], [10.0, 16.25, 12.5]) == (
+        "; cores 1.20-2.00 (median 1.90), memory 10.00-16.25 GB/s (median 12.50)"
+    )
+    assert step_speed.machine_spread([1.5], [9.0]) == "; cores 1.50, memory 9.00 GB/s"
+    assert step_speed.machine_spread([], []) == ""
     best = {name: step_speed.best(rates) for name, rates in results.items()}
     row = step_speed.Row("harmonic: vector N=4", best.pop("ours"), best, ratios)
     step_speed.print_table([row])
