@@ -20,8 +20,8 @@ about 5% higher than the cores the copies shared; a thread faster than the lone 
 that came back from a slow window) counts as one core, not more.
 
 :func:`memory_bandwidth` times one thread reading and writing every element of a buffer
-(:data:`MEMORY_BYTES`, half the last-level cache of the hosts here and 16 times a core's own
-cache), in GB/s of bytes read plus bytes written.
+(:data:`MEMORY_BYTES`, half the last-level cache of the hosts here and 32 times a core's own
+512 KiB cache), in GB/s of bytes read plus bytes written.
 """
 
 from __future__ import annotations
