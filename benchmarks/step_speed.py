@@ -238,30 +238,33 @@ def close_all(envs: list) -> None:
             env.close()
 
 
+def measured_row(label: str, cases: tuple[dict[str, Block], list], args: argparse.Namespace) -> Row:
+    """The row ``label`` from :func:`measure` of the ``cases`` (blocks and their envs, from
+    :func:`single_cases` or :func:`vector_cases`), whose envs are closed afterwards."""
+    blocks, envs = cases
+    try:
+        result, ratios, machine = measure(blocks, args)
+    finally:
+        close_all(envs)
+    ours = result.pop("ours")
+    return Row(label, ours, result, ratios, **machine)
+
+
 def speed_table(args: argparse.Namespace) -> list[Row]:
     """The quiet table: per filter, single env and vector env at each size."""
     make_envpool = envpool_maker()
     rows = []
     for filter_name in args.filters:
-        blocks, envs = single_cases(args.scenario, filter_name)
-        result, ratios, machine = measure(blocks, args)
-        close_all(envs)
-        ours = result.pop("ours")
-        rows.append(Row(f"{filter_name}: single env", ours, result, ratios, **machine))
+        cases = single_cases(args.scenario, filter_name)
+        rows.append(measured_row(f"{filter_name}: single env", cases, args))
         for n in args.sizes:
-            blocks, envs = vector_cases(n, args.scenario, filter_name, make_envpool)
-            result, ratios, machine = measure(blocks, args)
-            ours = result.pop("ours")
-            rows.append(Row(f"{filter_name}: vector N={n}", ours, result, ratios, **machine))
-            close_all(envs)
+            cases = vector_cases(n, args.scenario, filter_name, make_envpool)
+            rows.append(measured_row(f"{filter_name}: vector N={n}", cases, args))
         for n in args.threading_sizes if filter_name == args.filters[0] else []:
             for parallel in (False, True):
-                blocks, envs = vector_cases(n, args.scenario, filter_name, None, parallel=parallel)
-                result, ratios, machine = measure(blocks, args)
-                ours = result.pop("ours")
+                cases = vector_cases(n, args.scenario, filter_name, None, parallel=parallel)
                 label = f"{filter_name}: vector N={n} parallel={parallel}"
-                rows.append(Row(label, ours, result, ratios, **machine))
-                close_all(envs)
+                rows.append(measured_row(label, cases, args))
     return rows
 
 
