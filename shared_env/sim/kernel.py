@@ -182,7 +182,8 @@ def write_bearings(start: int, stop: int, a) -> None:
         estimates = bearings[2, k]
         estimate_bearings(ys[start:stop], xs[start:stop], estimates[start:stop])
         slot = bearing_slot(k)
-        for i in range(start, stop):
+        for env in range(start, stop):
+            i = np.uint64(env)  # an unsigned index needs no negative-index wraparound
             angle = estimates[i]
             a.obs[i, slot] = angle if angle == angle else math.atan2(ys[i], xs[i])
 
@@ -899,11 +900,15 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
             if start >= high:
                 break
             stop = min(high, start + chunk)
-            for i in range(start, stop):
-                # Env i's control period with gymnasium's autoreset, then its returns.
+            for env in range(start, stop):
+                # Env i's control period with gymnasium's autoreset, then its returns. The
+                # unsigned index spares every array access the negative-index wraparound;
+                # reset_episode and write_bearings take the signed env (one compiled signature,
+                # and env + 1 stays an integer).
+                i = np.uint64(env)
                 a.status[i] = STATUS_OK
                 if mode == AUTORESET_NEXT_STEP and a.done[i] != 0:
-                    a.status[i] = reset_episode(i, a)
+                    a.status[i] = reset_episode(env, a)
                     a.done[i] = 0
                 else:
                     u_h = a.params[P.U_H] * min(1.0, max(-1.0, actions[i]))  # clipped action
@@ -913,11 +918,11 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
                     ended = a.outputs[i, O.TERMINATED] != 0.0 or a.outputs[i, O.TRUNCATED] != 0.0
                     a.done[i] = 1 if ended else 0
                     if ended and mode == AUTORESET_SAME_STEP:
-                        write_bearings(i, i + 1, a)
+                        write_bearings(env, env + 1, a)
                         copy_row(a.final_obs[i], a.obs[i])
                         copy_row(a.final_outputs[i], a.outputs[i])
                         copy_row(a.final_fstate[i], a.fstate[i])
-                        a.status[i] = reset_episode(i, a)
+                        a.status[i] = reset_episode(env, a)
                 gather_env(i, mode, a, r)
             write_bearings(start, stop, a)
             fetch_add(counters, ranges, stop - start)
