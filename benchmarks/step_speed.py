@@ -4,6 +4,7 @@
     python benchmarks/step_speed.py --quick         # shorter windows, one repeat
     python benchmarks/step_speed.py --busy          # also with a competing CPU-bound process
     python benchmarks/step_speed.py --json out.json # the table as JSON too
+    python benchmarks/step_speed.py --figure runs/speed/step_speed.png  # and its figure
 
 For each filter: the single env through ``gymnasium.make`` (with its wrappers) beside
 CartPole-v1, and the vector env (``gymnasium.make_vec(..., vectorization_mode=
@@ -24,12 +25,18 @@ timing.
 ``--busy`` starts ``python -c "while True: pass"`` pinned to the last usable core (the
 competing process) for the second half of each repeat and prints the quiet and busy figures of
 the default vector env at ``--busy-sizes`` and of the single env, with the busy/quiet ratio.
+
+``--figure PATH`` draws the run (``speed_figure.py``: rates against N beside the neighbours,
+and the ratio to CartPoleVectorEnv with its spread over the repeats) and writes the JSON,
+arguments included, next to it under the same name (``PATH`` with ``.json``) unless ``--json``
+names another file.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.util
 import json
 import os
 import subprocess
@@ -38,6 +45,7 @@ import time
 import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -385,7 +393,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--busy-only", action="store_true", help="only the quiet vs busy table")
     parser.add_argument("--busy-sizes", type=int, nargs="+", default=[1024])
     parser.add_argument("--json", help="write the tables to this JSON file too")
+    parser.add_argument(
+        "--figure", help="draw the run into this PNG (and its JSON beside it; see above)"
+    )
     args = parser.parse_args(argv)
+    if args.figure and not args.json:
+        args.json = str(Path(args.figure).with_suffix(".json"))
     if args.quick:
         args.seconds, args.repeats = 0.3, 1
     warnings.simplefilter("ignore")
@@ -395,7 +408,7 @@ def main(argv: list[str] | None = None) -> None:
         f"SharedControl-v1 ({args.scenario}) from {os.path.dirname(shared_env.__file__)}, "
         f"{len(cores)} usable cores, envpool {'found' if envpool_maker() else 'not installed'}"
     )
-    out: dict = {"cores": len(cores)}
+    out: dict = {"cores": len(cores), "arguments": vars(args)}
     if describe_machine is not None:
         out["machine"] = describe_machine()
         print(f"machine: {machine_line(out['machine'])}")
@@ -408,10 +421,25 @@ def main(argv: list[str] | None = None) -> None:
         print_busy(busy, cores[-1])
         out["busy"] = busy
     if args.json:
+        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
         tmp = args.json + ".tmp"
         with open(tmp, "w") as handle:
             json.dump(out, handle, indent=1)
         os.replace(tmp, args.json)
+    if args.figure:
+        if "table" not in out:
+            raise SystemExit("--figure needs the quiet table: drop --busy-only")
+        speed_figure().draw(out, args.figure)
+        print(f"wrote {args.json} and {args.figure}")
+
+
+def speed_figure():
+    """The sibling module ``speed_figure.py``, loaded by path (this file also runs by path)."""
+    path = Path(__file__).with_name("speed_figure.py")
+    spec = importlib.util.spec_from_file_location("speed_figure", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 if __name__ == "__main__":

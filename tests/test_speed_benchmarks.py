@@ -10,6 +10,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -212,3 +214,78 @@ def test_instruction_count_children_import_the_given_tree(tmp_path, monkeypatch)
     assert chosen["PYTHONHASHSEED"] == "0" and chosen["OPENBLAS_NUM_THREADS"] == "1"
     assert "NUMBA_CPU_FEATURES" in chosen
     assert count.child_environment(None)["PYTHONPATH"] == "/elsewhere"
+
+
+def speed_row(label: str, ours: float, neighbours: dict[str, float], ratios=None) -> dict:
+    """A step_speed.py JSON row with the given wall-clock rates (CPU rates set equal)."""
+    row = {
+        "measurement": label,
+        "ours": [ours, ours],
+        "neighbours": {name: [rate, rate] for name, rate in neighbours.items()},
+    }
+    if ratios is not None:
+        row["repeat_ratios"] = {"CartPoleVectorEnv": ratios}
+    return row
+
+
+def test_speed_figure_draws_the_default_rows_with_the_repeats_spread(tmp_path):
+    speed_figure = load_benchmark("speed_figure")
+    cartpole = "CartPoleVectorEnv"
+    data = {
+        "cores": 2,
+        "table": [
+            speed_row("harmonic: single env", 130.0, {"CartPole-v1": 100.0}),
+            speed_row("harmonic: vector N=64", 300.0, {cartpole: 100.0}, [2.0, 3.0, 2.5]),
+            speed_row("harmonic: vector N=1024", 900.0, {cartpole: 800.0}, [0.9, 1.2, 1.0]),
+            # A fixed-threading row at the same N is not part of the default's line.
+            speed_row("harmonic: vector N=1024 parallel=True", 5.0, {cartpole: 800.0}),
+            speed_row("none: vector N=64", 400.0, {cartpole: 120.0}),
+            speed_row("none: vector N=1024", 1200.0, {cartpole: 700.0}, [1.5, 1.7]),
+        ],
+    }
+    out = tmp_path / "figures" / "speed.png"
+    drawn = speed_figure.draw(data, out)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(out.parent.glob(".*partial"))
+    assert drawn["rates"]["ours, harmonic"] == {64: 300.0, 1024: 900.0}
+    assert drawn["rates"]["ours, none"] == {64: 400.0, 1024: 1200.0}
+    # The neighbour's line: the median of its rates over the filters' rows at each N.
+    assert drawn["rates"][cartpole] == {64: 110.0, 1024: 750.0}
+    assert "EnvPool CartPole-v1" not in drawn["rates"]
+    # (N, median, low, high) of the repeats; without repeat ratios, the best rates' ratio.
+    assert drawn["ratios"]["harmonic"] == [(64, 2.5, 2.0, 3.0), (1024, 1.0, 0.9, 1.2)]
+    n, median, low, high = drawn["ratios"]["none"][0]
+    assert n == 64 and median == low == high == pytest.approx(400.0 / 120.0)
+    assert drawn["ratios"]["none"][1] == (1024, pytest.approx(1.6), 1.5, 1.7)
+    assert speed_figure.single_env_line(data["table"]) == "single env: harmonic 1.30x CartPole-v1"
+
+
+def test_speed_figure_rejects_what_step_speed_does_not_write(tmp_path):
+    speed_figure = load_benchmark("speed_figure")
+    assert speed_figure.parse_label("cbf: vector N=8192 parallel=False") == ("cbf", 8192, False)
+    assert speed_figure.parse_label("harmonic-no-robust: single env") == (
+        "harmonic-no-robust",
+        None,
+        None,
+    )
+    with pytest.raises(ValueError, match="measurement='harmonic: vector 64'"):
+        speed_figure.parse_label("harmonic: vector 64")
+    only_single = {"table": [speed_row("none: single env", 1.0, {"CartPole-v1": 1.0})]}
+    with pytest.raises(ValueError, match="no vector env rows"):
+        speed_figure.draw(only_single, tmp_path / "empty.png")
+    assert not (tmp_path / "empty.png").exists()
+
+
+def test_step_speed_figure_writes_the_png_beside_its_json(tmp_path, capsys):
+    step_speed = load_benchmark("step_speed")
+    figure = tmp_path / "speed" / "step_speed.png"
+    step_speed.main(
+        [
+            "--seconds", "0.05", "--repeats", "1", "--filters", "none", "--sizes", "4", "16",
+            "--threading-sizes", "--figure", str(figure),
+        ]
+    )  # fmt: skip
+    result = json.loads(figure.with_suffix(".json").read_text())
+    assert result["arguments"]["sizes"] == [4, 16] and result["arguments"]["figure"] == str(figure)
+    assert figure.read_bytes()[:4] == b"\x89PNG"
+    assert f"wrote {figure.with_suffix('.json')} and {figure}" in capsys.readouterr().out
