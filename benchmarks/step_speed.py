@@ -397,6 +397,8 @@ def main(argv: list[str] | None = None) -> None:
         "--figure", help="draw the run into this PNG (and its JSON beside it; see above)"
     )
     args = parser.parse_args(argv)
+    if args.figure and args.busy_only:
+        parser.error("--figure draws the quiet table, which --busy-only leaves out")
     if args.figure and not args.json:
         args.json = str(Path(args.figure).with_suffix(".json"))
     if args.quick:
@@ -427,8 +429,6 @@ def main(argv: list[str] | None = None) -> None:
             json.dump(out, handle, indent=1)
         os.replace(tmp, args.json)
     if args.figure:
-        if "table" not in out:
-            raise SystemExit("--figure needs the quiet table: drop --busy-only")
         speed_figure().draw(out, args.figure)
         print(f"wrote {args.json} and {args.figure}")
 

@@ -289,3 +289,12 @@ def test_step_speed_figure_writes_the_png_beside_its_json(tmp_path, capsys):
     assert result["arguments"]["sizes"] == [4, 16] and result["arguments"]["figure"] == str(figure)
     assert figure.read_bytes()[:4] == b"\x89PNG"
     assert f"wrote {figure.with_suffix('.json')} and {figure}" in capsys.readouterr().out
+
+
+def test_step_speed_refuses_a_figure_without_the_quiet_table(tmp_path, capsys):
+    step_speed = load_benchmark("step_speed")
+    with pytest.raises(SystemExit) as stopped:
+        step_speed.main(["--busy-only", "--figure", str(tmp_path / "speed.png")])
+    assert stopped.value.code == 2
+    assert "--figure draws the quiet table, which --busy-only" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
