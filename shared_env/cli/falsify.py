@@ -64,7 +64,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument("--config", default=None, help="JSON overrides or a .json/.toml/.yaml file")
     parser.add_argument(
-        "--budget", type=int, default=100_000, help="candidates evaluated in total (episodes)"
+        "--budget",
+        type=int,
+        default=100_000,
+        help="candidates evaluated in total (an episode each, none for one without a start)",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the search")
     parser.add_argument("--method", default="cma", choices=list(METHODS))
