@@ -1,7 +1,7 @@
 """Episodes per second of the falsifier (shared_env.analysis.falsify) at a given budget.
 
     python benchmarks/falsify_speed.py                   # 10^5 candidates, harmonic, paper-room
-    python benchmarks/falsify_speed.py --budget 103000   # at least 10^5 episodes
+    python benchmarks/falsify_speed.py --budget 103000   # 10^5 episodes here (paper-room)
     python benchmarks/falsify_speed.py --budget 20000 --method cem --filter cbf
 
 Prints the wall time, the process CPU time and episodes per second by both (on a shared machine

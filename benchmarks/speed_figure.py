@@ -5,7 +5,8 @@
 
 Reads the JSON that ``step_speed.py --json`` (or ``--figure``) writes and draws two panels:
 
-* left, env-steps per wall-clock second of the default vector env of each filter at each N,
+* left, env-steps per wall-clock second (the best of the repeats, as the table prints) of the
+  default vector env of each filter at each N,
   with CartPoleVectorEnv and EnvPool's CartPole-v1 (the median of their rates over the
   filters' rows at that N, each measured beside ours);
 * right, our rate over CartPoleVectorEnv's at each N: a marker at the median of the repeats'
@@ -73,6 +74,8 @@ def ratio_points(rows: dict[int, dict[str, Any]]) -> list[tuple[int, float, floa
     a row without per-repeat ratios gives its best rates' ratio for all three."""
     points = []
     for n, row in sorted(rows.items()):
+        if CARTPOLE_VECTOR not in row["neighbours"]:
+            raise ValueError(f"measurement={row['measurement']!r} has no {CARTPOLE_VECTOR} rate")
         ratios = row.get("repeat_ratios", {}).get(CARTPOLE_VECTOR) or [
             row["ours"][0] / row["neighbours"][CARTPOLE_VECTOR][0]
         ]
@@ -105,6 +108,9 @@ def single_env_line(table: list[dict[str, Any]]) -> str:
 def draw(data: dict[str, Any], path: str | os.PathLike[str]) -> dict[str, Any]:
     """Draw the figure of a step_speed.py run's JSON ``data`` into ``path`` (PNG); returns what
     was drawn: ``{"rates": {line: {N: rate}}, "ratios": {filter: [(N, median, low, high)]}}``."""
+    path = Path(path)
+    if path.suffix.lower() == ".json":
+        raise ValueError(f"path={str(path)!r} names a JSON file: the figure is a PNG")
     import matplotlib  # noqa: PLC0415 - the bench extra
 
     matplotlib.use("Agg")
@@ -137,7 +143,7 @@ def draw(data: dict[str, Any], path: str | os.PathLike[str]) -> dict[str, Any]:
         axis.grid(True, which="major", alpha=0.3)
     left.set_yscale("log")
     left.set_ylabel("env-steps per second (wall clock)")
-    left.set_title("rates, each measured beside ours")
+    left.set_title("rates: best of the repeats, each measured beside ours")
     left.legend(fontsize=8)
     for index, (name, points) in enumerate(ratios.items()):
         n = np.array([p[0] for p in points], dtype=float)
@@ -157,7 +163,7 @@ def draw(data: dict[str, Any], path: str | os.PathLike[str]) -> dict[str, Any]:
     right.set_yscale("log", base=2)  # 0.5x and 2x equally far from 1x
     lows = [p[2] for points in ratios.values() for p in points]
     highs = [p[3] for points in ratios.values() for p in points]
-    ticks = [2.0**k for k in range(-6, 7) if min(lows) / 1.5 <= 2.0**k <= max(highs) * 1.5]
+    ticks = [2.0**k for k in range(-12, 13) if min(lows) / 1.5 <= 2.0**k <= max(highs) * 1.5]
     right.set_yticks(ticks, [f"{t:g}x" for t in ticks])
     right.set_ylabel("ours / CartPoleVectorEnv")
     right.set_title("ratio: median of the repeats, bar over their range")
@@ -168,7 +174,6 @@ def draw(data: dict[str, Any], path: str | os.PathLike[str]) -> dict[str, Any]:
         + (f"\n{single}" if single else ""),
         fontsize=10,
     )
-    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(f".{path.name}.partial")
     figure.savefig(partial, dpi=130, format="png")

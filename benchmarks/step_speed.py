@@ -399,6 +399,8 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.figure and args.busy_only:
         parser.error("--figure draws the quiet table, which --busy-only leaves out")
+    if args.figure and Path(args.figure).suffix.lower() == ".json":
+        parser.error(f"--figure {args.figure!r} names a JSON file: give the PNG's path")
     if args.figure and not args.json:
         args.json = str(Path(args.figure).with_suffix(".json"))
     if args.quick:

@@ -298,3 +298,19 @@ def test_step_speed_refuses_a_figure_without_the_quiet_table(tmp_path, capsys):
     assert stopped.value.code == 2
     assert "--figure draws the quiet table, which --busy-only" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
+
+
+def test_the_figure_never_takes_the_place_of_its_json(tmp_path, capsys):
+    speed_figure = load_benchmark("speed_figure")
+    step_speed = load_benchmark("step_speed")
+    run = tmp_path / "run.json"
+    run.write_text('{"table": []}')
+    with pytest.raises(ValueError, match="names a JSON file"):
+        speed_figure.draw({"table": []}, run)
+    assert run.read_text() == '{"table": []}'
+    with pytest.raises(SystemExit):
+        step_speed.main(["--figure", str(tmp_path / "speed.JSON")])
+    assert "names a JSON file" in capsys.readouterr().err
+    no_cartpole = {"table": [{"measurement": "none: vector N=4", "ours": [1, 1], "neighbours": {}}]}
+    with pytest.raises(ValueError, match="has no CartPoleVectorEnv rate"):
+        speed_figure.draw(no_cartpole, tmp_path / "speed.png")
