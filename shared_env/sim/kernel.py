@@ -903,8 +903,8 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
             for env in range(start, stop):
                 # Env i's control period with gymnasium's autoreset, then its returns. The
                 # unsigned index spares every array access the negative-index wraparound;
-                # reset_episode and write_bearings take the signed env (one compiled signature,
-                # and env + 1 stays an integer).
+                # reset_episode, a compiled call of its own, takes the signed env so that it
+                # keeps its one signature, and write_bearings the signed range [env, env + 1).
                 i = np.uint64(env)
                 a.status[i] = STATUS_OK
                 if mode == AUTORESET_NEXT_STEP and a.done[i] != 0:
