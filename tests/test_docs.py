@@ -105,9 +105,14 @@ def forbidden_references(path: Path) -> list[str]:
 
 def test_the_documentation_files_exist_and_the_readme_links_them() -> None:
     readme_targets = set(link_targets((ROOT / "README.md").read_text(encoding="utf-8")))
-    for name in ("index", "equations", "guarantees", "deviations", "versioning"):
+    for name in ("index", "equations", "guarantees", "deviations", "versioning", "speed"):
         assert (ROOT / "docs" / f"{name}.md").is_file()
-    assert {"docs/index.md", "docs/guarantees.md", "docs/versioning.md"} <= readme_targets
+    assert {
+        "docs/index.md",
+        "docs/guarantees.md",
+        "docs/versioning.md",
+        "docs/speed.md",
+    } <= readme_targets
 
 
 @pytest.mark.parametrize(

@@ -314,3 +314,57 @@ def test_the_figure_never_takes_the_place_of_its_json(tmp_path, capsys):
     no_cartpole = {"table": [{"measurement": "none: vector N=4", "ours": [1, 1], "neighbours": {}}]}
     with pytest.raises(ValueError, match="has no CartPoleVectorEnv rate"):
         speed_figure.draw(no_cartpole, tmp_path / "speed.png")
+
+
+@pytest.mark.slow
+def test_step_stages_all_stages_step_an_env_as_the_kernel_does():
+    """The benchmark's compiled period, with all its stages, gives every env that was stepped
+    (not reset) the same observation, outputs, state and reward as the vector env's own step."""
+    import numpy as np
+
+    from shared_env.sim import kernel as K
+    from shared_env.sim.threads import CHUNK
+    from shared_env.vector import SharedControlVectorEnv
+
+    step_stages = load_benchmark("step_stages")
+    with pytest.warns(Warning):  # the paper room's documented GuaranteeWarning
+        env = SharedControlVectorEnv(40, parallel=False)
+    env.reset(seed=3)
+    actions = np.linspace(-1.0, 1.0, 40).astype(np.float32)
+    stepped_any = False
+    for _ in range(60):
+        state = env.state
+        copy = K.KernelArrays(*(np.copy(array) for array in state.arrays))
+        returns = state.new_returns()
+        stepped = state.done == 0
+        step_stages.period_prefix(
+            step_stages.BEARINGS_STAGE, CHUNK, actions.astype(np.float64), copy, returns
+        )
+        obs, rewards, *_ = env.step(actions)
+        assert np.array_equal(copy.obs[stepped], obs[stepped])
+        assert np.array_equal(copy.outputs[stepped], env.state.outputs[stepped], equal_nan=True)
+        assert np.array_equal(copy.fstate[stepped], env.state.fstate[stepped], equal_nan=True)
+        assert np.array_equal(returns.rewards[stepped], rewards[stepped])
+        stepped_any |= bool(stepped.any()) and bool((~stepped).any())
+    assert stepped_any  # some steps held both stepped and reset envs
+
+
+@pytest.mark.slow
+def test_step_stages_prints_each_stage_and_the_neighbour(tmp_path, capsys):
+    step_stages = load_benchmark("step_stages")
+    out = tmp_path / "stages.json"
+    tables = step_stages.main(
+        ["--filters", "none", "--sizes", "16", "--rounds", "3", "--warmup", "5", "--json", str(out)]
+    )
+    printed = capsys.readouterr().out
+    assert "machine: " in printed and "CartPoleVectorEnv.step, same N" in printed
+    for name in (*step_stages.STAGES, step_stages.COLDER, step_stages.PYTHON):
+        assert name in printed
+    (table,) = tables
+    assert table.n_envs == 16 and table.whole_ns > 0.0 and table.cartpole_vector_ns > 0.0
+    assert sum(table.stages_ns.values()) == pytest.approx(table.whole_ns)
+    written = json.loads(out.read_text())
+    assert written["tables"][0]["stages_ns"] == table.stages_ns
+    assert not out.with_name(out.name + ".partial").exists()
+    with pytest.raises(SystemExit):
+        step_stages.main(["--rounds", "0"])

@@ -170,6 +170,14 @@ def _njit(**options):
     return decorator
 
 
+def kernel_njit(**options: Any) -> Callable[..., Any]:
+    """numba's ``njit`` with the kernel's compile options (no reference counting, NumPy's error
+    model) and without the cache: for code outside the package that calls the kernel's inlined
+    functions, such as ``benchmarks/step_stages.py``, whose cached machine code numba would not
+    know to rebuild when the kernel changes."""
+    return _njit(**options)
+
+
 #: Compile a kernel function and inline it into its jitted callers (numba IR inlining): the
 #: kernel's small functions take many arrays, and a call per function per env-step cost more
 #: than their work. Called from Python, such a function is compiled on its own.
