@@ -1,12 +1,14 @@
-"""Where a vector env-step's time goes, stage by stage, beside CartPoleVectorEnv in the same run.
+"""Where a vector env-step's time goes, part by part, beside CartPoleVectorEnv in the same run.
 
     python benchmarks/step_stages.py                              # harmonic, N = 1024
     python benchmarks/step_stages.py --filters harmonic none cbf --sizes 1024 8192
     python benchmarks/step_stages.py --json stages.json           # the tables as JSON too
 
-The kernel's control period (:func:`shared_env.sim.kernel.batch_chunks`) is compiled once more
-here, from the same inlined functions, as a loop over the envs that stops after a given number of
-its stages:
+Two tables for each filter and N, both on one thread (``parallel=False``).
+
+**The kernel's stages.** The kernel's control period (:func:`shared_env.sim.kernel.batch_chunks`)
+is compiled once more here, from the same inlined functions, as a loop over the envs that stops
+after a given number of its stages:
 
 1. the sensor: the action's clip, the measured pose and the position memory (Sec. 3.3), where
    each env's rows are first touched;
@@ -16,24 +18,26 @@ its stages:
 4. the returns: the reward, the flags and the info snapshot written for the caller;
 5. the bearings: the float32 atan2 of a chunk of 32 envs at once.
 
-Each round copies the vector env's arrays as they are and times each prefix (stages 1..k, on one
-thread) on a fresh copy, three times, keeping the least (so every prefix steps the same states,
-and an interruption does not count), then times the whole ``env.step`` (``parallel=False``) and
-CartPoleVectorEnv's step once each. A stage's time is the difference between consecutive
-prefixes. What the whole step takes beyond the five stages is split in three: the
-stages' cost on the rows where the previous step left them rather than on a copy just written
-(all five stages run once more each round on the env's own arrays, as one more step of it
-without resets: an env that ends there is reset by the next ``env.step``, as after any step);
-the Python of a step in a warm cache, taken as the median step of a vector env of one env (2,000
-steps before the rounds) shared by the N envs; and the rest: the same Python's cache misses
-after the kernel has passed over the rows of N envs, the fresh arrays a step returns and the
-resets of ended episodes (about 370 ns a reset here, one env-step in 180 resets in the paper's
-room with straight actions).
-The figures are medians over the rounds, in nanoseconds per env-step; a stage of
-a few nanoseconds can come out at a nanosecond or two below zero.
-``CartPoleVectorEnv`` is the neighbour: its time per env-step at the same N, and the whole step's
-rate as a multiple of its rate (1.0x is level; both on one thread here, where the default vector
-env steps on several).
+Each round copies the vector env's arrays as they are, times each prefix (stages 1..k) on a
+fresh copy three times, keeping the least (every prefix steps the same states, and an
+interruption does not count), then makes one real step so that the next round starts from new
+states. A stage's time is the difference between consecutive prefixes: medians over the rounds,
+in nanoseconds per env-step. A stage of a few nanoseconds can come out a nanosecond or two below
+zero. The copies are just written when a prefix runs, so the stages read as if the rows were in
+the caches.
+
+**The step in loops.** Then loops of real steps (autoreset included; ``--loop-steps`` steps a
+loop, ``--loop-rounds`` rounds, each taken in turn in every round): the whole ``env.step``, the
+state's step with fresh returns, the state's step without returns, and CartPoleVectorEnv's step.
+The differences split the step into the kernel's step with autoreset (with the few microseconds
+of Python around its call), the fresh arrays a step returns with the rows written into them, and
+``env.step``'s action checks and info dict. Nothing else runs between two steps of a loop, as in
+``step_speed.py``; CartPoleVectorEnv is the neighbour, with its time per env-step at the same N
+and our rate as a multiple of its rate (1.0x is level; one thread here, where the default vector
+env steps on several). What the kernel's step in a loop takes beyond the five stages is the
+autoreset (about 370 ns a reset; one env-step in 180 ends in the paper's room with straight
+actions), the chunks' atomic counters, the Python around the call and the rows' place in the
+caches.
 
 The compile of the prefixes takes about a minute (they inline the whole period; nothing of it is
 cached, so it always matches the kernel).
@@ -45,6 +49,7 @@ import argparse
 import json
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -66,19 +71,18 @@ STAGES = (
     "returns (reward, flags, info snapshot)",
     "bearings (float32 atan2, chunked)",
 )
-#: What the whole step takes beyond the stages: the Python of a step (what a vector env of one
-#: env takes a step, shared by the N envs), and the rest.
-PYTHON = "Python of a step, warm (N = 1's step / N)"
-COLDER = "rows where the last step left them"
-REMAINDER = "the rest: Python's cache misses, arrays, resets"
-#: Timings of each prefix in a round, of which the least is kept (interruptions only add).
-PREFIX_TRIES = 3
-#: Steps of the vector env of one env whose median gives the Python of a step.
-PYTHON_STEPS = 2000
 FILTER_STAGE = 2
 PLANT_STAGE = 3
 RETURNS_STAGE = 4
 BEARINGS_STAGE = 5
+#: Timings of each prefix in a round, of which the least is kept (interruptions only add).
+PREFIX_TRIES = 3
+#: The parts of a step timed in loops of real steps (:func:`measure_loops`).
+LOOP_PARTS = (
+    "kernel step with autoreset (no returns)",
+    "fresh arrays and the returns' rows",
+    "action checks and info dict",
+)
 
 
 @kernel_njit(nogil=True)
@@ -107,12 +111,23 @@ def period_prefix(stages: int, chunk: int, actions, a, r) -> None:
 
 @dataclass
 class StageTable:
-    """One filter at one N: nanoseconds per env-step by stage, the whole step, the neighbour."""
+    """One filter at one N: nanoseconds per env-step of each of the kernel's stages."""
 
     filter: str
     n_envs: int
     rounds: int
     stages_ns: dict[str, float]
+
+
+@dataclass
+class LoopTable:
+    """One filter at one N, timed in loops of steps: nanoseconds per env-step by part."""
+
+    filter: str
+    n_envs: int
+    rounds: int
+    steps: int
+    parts_ns: dict[str, float]
     whole_ns: float
     cartpole_vector_ns: float
 
@@ -122,6 +137,15 @@ class StageTable:
         return self.cartpole_vector_ns / self.whole_ns
 
 
+def quiet_env(filter_name: str, n_envs: int) -> SharedControlVectorEnv:
+    """The paper room's vector env on one thread, reset with seed 0."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the paper-room's GuaranteeWarning, documented
+        env = SharedControlVectorEnv(n_envs, filter=filter_name, parallel=False)
+    env.reset(seed=0)
+    return env
+
+
 def copy_into(destination: K.KernelArrays, source: K.KernelArrays) -> None:
     """Every array of ``source`` into the same-shaped array of ``destination``."""
     for target, values in zip(destination, source, strict=True):
@@ -129,36 +153,17 @@ def copy_into(destination: K.KernelArrays, source: K.KernelArrays) -> None:
 
 
 def measure_stages(filter_name: str, n_envs: int, rounds: int, warmup: int) -> StageTable:
-    """The stage table of one filter at one N (the module docstring)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the paper-room's GuaranteeWarning, documented
-        env = SharedControlVectorEnv(n_envs, filter=filter_name, parallel=False)
-        one_env = SharedControlVectorEnv(1, filter=filter_name, parallel=False)
-    cartpole = CartPoleVectorEnv(num_envs=n_envs)
-    env.reset(seed=0)
-    one_env.reset(seed=0)
-    cartpole.reset(seed=0)
-    one_action = np.zeros(1, dtype=np.float32)
+    """The kernel's stages of one filter at one N (the module docstring)."""
+    env = quiet_env(filter_name, n_envs)
     actions = np.zeros(n_envs, dtype=np.float32)
     kernel_actions = np.zeros(n_envs)
-    cartpole_actions = np.zeros(n_envs, dtype=np.int64)
     for _ in range(warmup):
         env.step(actions)
-        cartpole.step(cartpole_actions)
-        one_env.step(one_action)
     state = env.state
     scratch = K.KernelArrays(*(np.copy(array) for array in state.arrays))
     returns = state.new_returns()
     period_prefix(BEARINGS_STAGE, CHUNK, kernel_actions, scratch, returns)  # compiles
     prefix_seconds: list[list[float]] = [[] for _ in STAGES]
-    whole_seconds: list[float] = []
-    cartpole_seconds: list[float] = []
-    live_seconds: list[float] = []
-    python_seconds = []
-    for _ in range(PYTHON_STEPS):
-        start = time.perf_counter()
-        one_env.step(one_action)
-        python_seconds.append(time.perf_counter() - start)
     for _ in range(rounds):
         live = state.arrays
         for stages in range(1, len(STAGES) + 1):
@@ -169,57 +174,89 @@ def measure_stages(filter_name: str, n_envs: int, rounds: int, warmup: int) -> S
                 period_prefix(stages, CHUNK, kernel_actions, scratch, returns)
                 tries.append(time.perf_counter() - start)
             prefix_seconds[stages - 1].append(min(tries))
-        start = time.perf_counter()
-        period_prefix(BEARINGS_STAGE, CHUNK, kernel_actions, state.arrays, returns)
-        live_seconds.append(time.perf_counter() - start)
-        start = time.perf_counter()
         env.step(actions)
-        whole_seconds.append(time.perf_counter() - start)
-        start = time.perf_counter()
-        cartpole.step(cartpole_actions)
-        cartpole_seconds.append(time.perf_counter() - start)
-    for closing in (env, cartpole, one_env):
-        closing.close()
-
-    def per_env_step(seconds: list[float]) -> float:
-        return float(np.median(seconds)) / n_envs * 1e9
-
-    prefixes = [per_env_step(seconds) for seconds in prefix_seconds]
-    whole = per_env_step(whole_seconds)
+    env.close()
+    prefixes = [float(np.median(seconds)) / n_envs * 1e9 for seconds in prefix_seconds]
     stages_ns = {STAGES[0]: prefixes[0]}
     for k in range(1, len(STAGES)):
         stages_ns[STAGES[k]] = prefixes[k] - prefixes[k - 1]
-    python = float(np.median(python_seconds)) / n_envs * 1e9
-    live = per_env_step(live_seconds)
-    stages_ns[COLDER] = live - prefixes[-1]
-    stages_ns[PYTHON] = python
-    stages_ns[REMAINDER] = whole - live - python
-    return StageTable(filter_name, n_envs, rounds, stages_ns, whole, per_env_step(cartpole_seconds))
+    return StageTable(filter_name, n_envs, rounds, stages_ns)
 
 
-def print_stage_table(table: StageTable) -> None:
-    """The table of one filter at one N, each stage with its share of the whole step."""
-    print(f"\n{table.filter}, N = {table.n_envs} (one thread, medians of {table.rounds} rounds)")
-    width = max(len(name) for name in [*table.stages_ns, "whole env.step"])
-    print(f"  {'stage':<{width}}  ns/env-step  share")
-    for name, ns in table.stages_ns.items():
-        print(f"  {name:<{width}}  {ns:11.1f}  {100.0 * ns / table.whole_ns:4.0f}%")
-    print(f"  {'whole env.step':<{width}}  {table.whole_ns:11.1f}  100%")
+def measure_loops(filter_name: str, n_envs: int, rounds: int, steps: int) -> LoopTable:
+    """The step in loops of ``steps`` real steps (autoreset included), in turn each round: the
+    whole ``env.step``, the state's step with fresh returns, the state's step without returns,
+    and CartPoleVectorEnv's step; the differences give the parts of :data:`LOOP_PARTS`."""
+    env = quiet_env(filter_name, n_envs)
+    cartpole = CartPoleVectorEnv(num_envs=n_envs)
+    cartpole.reset(seed=0)
+    actions = np.zeros(n_envs, dtype=np.float32)
+    kernel_actions = np.zeros(n_envs)
+    cartpole_actions = np.zeros(n_envs, dtype=np.int64)
+    state = env.state
+    loops: tuple[Callable[[], object], ...] = (
+        lambda: env.step(actions),
+        lambda: state.step_all(kernel_actions, False, False, state.new_returns()),
+        lambda: state.step_all(kernel_actions, False, False, None),
+        lambda: cartpole.step(cartpole_actions),
+    )
+    seconds: list[list[float]] = [[] for _ in loops]
+    for k in range(rounds + 1):  # the first round warms up
+        for loop, times in zip(loops, seconds, strict=True):
+            start = time.perf_counter()
+            for _ in range(steps):
+                loop()
+            if k > 0:
+                times.append(time.perf_counter() - start)
+    env.close()
+    cartpole.close()
+    whole_ns, returns_ns, kernel_ns, cartpole_ns = (
+        float(np.median(times)) / (steps * n_envs) * 1e9 for times in seconds
+    )
+    values = (kernel_ns, returns_ns - kernel_ns, whole_ns - returns_ns)
+    parts = dict(zip(LOOP_PARTS, values, strict=True))
+    return LoopTable(filter_name, n_envs, rounds, steps, parts, whole_ns, cartpole_ns)
+
+
+def print_tables(stages: StageTable, loops: LoopTable) -> None:
+    """Both tables of one filter at one N, each row with its share of the whole step."""
+    whole = loops.whole_ns
+    names = [*STAGES, *LOOP_PARTS, "the five stages", "whole env.step"]
+    width = max(len(name) for name in names)
+    print(f"\n{stages.filter}, N = {stages.n_envs}, one thread")
+    print(f"  the kernel's stages (medians of {stages.rounds} rounds)")
+    print(f"  {'':<{width}}  ns/env-step  share")
+    for name, ns in stages.stages_ns.items():
+        print(f"  {name:<{width}}  {ns:11.1f}  {100.0 * ns / whole:4.0f}%")
+    total = sum(stages.stages_ns.values())
+    print(f"  {'the five stages':<{width}}  {total:11.1f}  {100.0 * total / whole:4.0f}%")
+    print(f"  the step in loops of {loops.steps} steps (medians of {loops.rounds} rounds)")
+    for name, ns in loops.parts_ns.items():
+        print(f"  {name:<{width}}  {ns:11.1f}  {100.0 * ns / whole:4.0f}%")
+    print(f"  {'whole env.step':<{width}}  {whole:11.1f}  100%")
     print(
-        f"  CartPoleVectorEnv.step, same N: {table.cartpole_vector_ns:.1f} ns/env-step; "
-        f"ours {table.rate_ratio:.2f}x its rate on one thread"
+        f"  CartPoleVectorEnv.step in the same loops: {loops.cartpole_vector_ns:.1f} "
+        f"ns/env-step; ours {loops.rate_ratio:.2f}x its rate on one thread"
     )
 
 
-def main(argv: list[str] | None = None) -> list[StageTable]:
+def main(argv: list[str] | None = None) -> list[tuple[StageTable, LoopTable]]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--filters", nargs="+", default=["harmonic"])
     parser.add_argument("--sizes", nargs="+", type=int, default=[1024])
-    parser.add_argument("--rounds", type=int, default=200, help="timed rounds (default 200)")
-    parser.add_argument("--warmup", type=int, default=200, help="steps before timing")
+    parser.add_argument("--rounds", type=int, default=200, help="rounds of the stages (200)")
+    parser.add_argument("--warmup", type=int, default=200, help="steps before timing (200)")
+    parser.add_argument("--loop-rounds", type=int, default=10, help="rounds of the loops (10)")
+    parser.add_argument("--loop-steps", type=int, default=200, help="steps a loop (200)")
     parser.add_argument("--json", type=Path, help="also write the tables as JSON")
     args = parser.parse_args(argv)
-    for name, value in (("--rounds", args.rounds), ("--warmup", args.warmup)):
+    counts = (
+        ("--rounds", args.rounds),
+        ("--warmup", args.warmup),
+        ("--loop-rounds", args.loop_rounds),
+        ("--loop-steps", args.loop_steps),
+    )
+    for name, value in counts:
         if value < 1:
             parser.error(f"{name}={value} is invalid: must be >= 1")
     for size in args.sizes:
@@ -227,22 +264,26 @@ def main(argv: list[str] | None = None) -> list[StageTable]:
             parser.error(f"--sizes {size} is invalid: every N must be >= 1")
     machine = describe_machine()
     print(f"machine: {machine_line(machine)}")
-    tables = []
+    results = []
     for filter_name in args.filters:
         for size in args.sizes:
-            table = measure_stages(filter_name, size, args.rounds, args.warmup)
-            print_stage_table(table)
-            tables.append(table)
+            stages = measure_stages(filter_name, size, args.rounds, args.warmup)
+            loops = measure_loops(filter_name, size, args.loop_rounds, args.loop_steps)
+            print_tables(stages, loops)
+            results.append((stages, loops))
     if args.json is not None:
         payload = {
             "machine": machine,
             "arguments": {key: str(value) for key, value in vars(args).items()},
-            "tables": [{**asdict(table), "rate_ratio": table.rate_ratio} for table in tables],
+            "tables": [
+                {"stages": asdict(stages), "loops": {**asdict(loops), "ratio": loops.rate_ratio}}
+                for stages, loops in results
+            ],
         }
         temporary = args.json.with_name(args.json.name + ".partial")
         temporary.write_text(json.dumps(payload, indent=2))
         temporary.replace(args.json)
-    return tables
+    return results
 
 
 if __name__ == "__main__":

@@ -350,21 +350,22 @@ def test_step_stages_all_stages_step_an_env_as_the_kernel_does():
 
 
 @pytest.mark.slow
-def test_step_stages_prints_each_stage_and_the_neighbour(tmp_path, capsys):
+def test_step_stages_prints_each_part_and_the_neighbour(tmp_path, capsys):
     step_stages = load_benchmark("step_stages")
     out = tmp_path / "stages.json"
-    tables = step_stages.main(
-        ["--filters", "none", "--sizes", "16", "--rounds", "3", "--warmup", "5", "--json", str(out)]
-    )
+    arguments = ["--filters", "none", "--sizes", "16", "--rounds", "3", "--warmup", "5"]
+    arguments += ["--loop-rounds", "2", "--loop-steps", "5", "--json", str(out)]
+    ((stages, loops),) = step_stages.main(arguments)
     printed = capsys.readouterr().out
-    assert "machine: " in printed and "CartPoleVectorEnv.step, same N" in printed
-    for name in (*step_stages.STAGES, step_stages.COLDER, step_stages.PYTHON):
+    assert "machine: " in printed and "CartPoleVectorEnv.step in the same loops" in printed
+    for name in (*step_stages.STAGES, *step_stages.LOOP_PARTS, "whole env.step"):
         assert name in printed
-    (table,) = tables
-    assert table.n_envs == 16 and table.whole_ns > 0.0 and table.cartpole_vector_ns > 0.0
-    assert sum(table.stages_ns.values()) == pytest.approx(table.whole_ns)
-    written = json.loads(out.read_text())
-    assert written["tables"][0]["stages_ns"] == table.stages_ns
+    assert list(stages.stages_ns) == list(step_stages.STAGES) and stages.n_envs == 16
+    assert loops.whole_ns > 0.0 and loops.cartpole_vector_ns > 0.0
+    assert sum(loops.parts_ns.values()) == pytest.approx(loops.whole_ns)
+    written = json.loads(out.read_text())["tables"][0]
+    assert written["stages"]["stages_ns"] == stages.stages_ns
+    assert written["loops"]["ratio"] == loops.rate_ratio
     assert not out.with_name(out.name + ".partial").exists()
     with pytest.raises(SystemExit):
-        step_stages.main(["--rounds", "0"])
+        step_stages.main(["--loop-steps", "0"])
