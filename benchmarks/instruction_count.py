@@ -5,7 +5,7 @@
     python benchmarks/instruction_count.py --json counts.json # the table as JSON too
     git worktree add /tmp/old REV && python benchmarks/instruction_count.py --tree /tmp/old
 
-Rates measured in seconds on shared machines move by up to 2x between windows (README, Speed).
+Rates measured in seconds on shared machines move by up to 2x between windows (docs/speed.md).
 The count of instructions a step executes does not, whatever else the machine is doing: two runs
 of the same tree gave the same count for the compiled kernel and libm to the instruction, and
 for the rest and CartPoleVectorEnv (Python and NumPy, whose share varies a little) within 0.6%.

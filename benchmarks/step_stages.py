@@ -18,26 +18,29 @@ after a given number of its stages:
 4. the returns: the reward, the flags and the info snapshot written for the caller;
 5. the bearings: the float32 atan2 of a chunk of 32 envs at once.
 
-Each round copies the vector env's arrays as they are, times each prefix (stages 1..k) on a
+Each round copies the vector env's arrays as they are and times each prefix (stages 1..k) on a
 fresh copy three times, keeping the least (every prefix steps the same states, and an
 interruption does not count), then makes one real step so that the next round starts from new
-states. A stage's time is the difference between consecutive prefixes: medians over the rounds,
-in nanoseconds per env-step. A stage of a few nanoseconds can come out a nanosecond or two below
-zero. The copies are just written when a prefix runs, so the stages read as if the rows were in
-the caches.
+states. Each timing has the cost of a call that steps no env taken off: numba's dispatch of the
+arrays (about 4 us here), which the kernel's own entry, called through its compiled signature,
+does not pay. A stage's time is the difference between the medians over the rounds of
+consecutive prefixes, in nanoseconds per env-step, so a stage of a few nanoseconds can come out
+a nanosecond or two below zero. The copy has just been written when a prefix runs: at N = 1024
+(about 2.4 MB of arrays) its rows are then in the caches, as a real step finds them; at N = 8192
+(about 20 MB) the first arrays written have partly left them.
 
 **The step in loops.** Then loops of real steps (autoreset included; ``--loop-steps`` steps a
-loop, ``--loop-rounds`` rounds, each taken in turn in every round): the whole ``env.step``, the
-state's step with fresh returns, the state's step without returns, and CartPoleVectorEnv's step.
-The differences split the step into the kernel's step with autoreset (with the few microseconds
-of Python around its call), the fresh arrays a step returns with the rows written into them, and
-``env.step``'s action checks and info dict. Nothing else runs between two steps of a loop, as in
-``step_speed.py``; CartPoleVectorEnv is the neighbour, with its time per env-step at the same N
-and our rate as a multiple of its rate (1.0x is level; one thread here, where the default vector
-env steps on several). What the kernel's step in a loop takes beyond the five stages is the
-autoreset (about 370 ns a reset; one env-step in 180 ends in the paper's room with straight
-actions), the chunks' atomic counters, the Python around the call and the rows' place in the
-caches.
+loop, ``--loop-rounds`` rounds after one of warm-up, the loops taken in turn in every round):
+the whole ``env.step``, the state's step with fresh returns, the state's step without returns,
+and CartPoleVectorEnv's step. The differences split the step into the kernel's step with
+autoreset (with the few microseconds of Python around its call), the fresh arrays a step returns
+with the rows written into them, and ``env.step``'s action checks and info dict. Nothing else
+runs between two steps of a loop, as in ``step_speed.py``; CartPoleVectorEnv is the neighbour,
+with its time per env-step at the same N and our rate as a multiple of its rate (1.0x is level;
+one thread here, where the default vector env steps on several). The kernel's step in a loop
+differs from the five stages by the autoreset (about 370 ns a reset; one env-step in 180 ends in
+the paper's room with straight actions), the chunks' atomic counters and the Python around the
+call, which add to it, and by where the rows are, which can go either way.
 
 The compile of the prefixes takes about a minute (they inline the whole period; nothing of it is
 cached, so it always matches the kernel).
@@ -152,11 +155,23 @@ def copy_into(destination: K.KernelArrays, source: K.KernelArrays) -> None:
         np.copyto(target, values)
 
 
-def measure_stages(filter_name: str, n_envs: int, rounds: int, warmup: int) -> StageTable:
-    """The kernel's stages of one filter at one N (the module docstring)."""
-    env = quiet_env(filter_name, n_envs)
+def least_time(call: Callable[[], object], before: Callable[[], object]) -> float:
+    """The least of PREFIX_TRIES timings of ``call``, each after ``before`` (untimed)."""
+    tries = []
+    for _ in range(PREFIX_TRIES):
+        before()
+        start = time.perf_counter()
+        call()
+        tries.append(time.perf_counter() - start)
+    return min(tries)
+
+
+def time_prefixes(env: SharedControlVectorEnv, rounds: int, warmup: int) -> list[list[float]]:
+    """Seconds of each prefix per round, less the call's own cost (the module docstring)."""
+    n_envs = env.num_envs
     actions = np.zeros(n_envs, dtype=np.float32)
     kernel_actions = np.zeros(n_envs)
+    no_envs = kernel_actions[:0]
     for _ in range(warmup):
         env.step(actions)
     state = env.state
@@ -166,16 +181,35 @@ def measure_stages(filter_name: str, n_envs: int, rounds: int, warmup: int) -> S
     prefix_seconds: list[list[float]] = [[] for _ in STAGES]
     for _ in range(rounds):
         live = state.arrays
+
+        def restore(live: K.KernelArrays = live) -> None:
+            copy_into(scratch, live)
+
+        # A call that steps no env: numba's dispatch of the two tuples of arrays (about 4 us
+        # here), which the kernel's own entry, called through its compiled signature, does not
+        # pay; it is taken off every prefix.
+        call = least_time(
+            lambda: period_prefix(BEARINGS_STAGE, CHUNK, no_envs, scratch, returns), restore
+        )
         for stages in range(1, len(STAGES) + 1):
-            tries = []
-            for _ in range(PREFIX_TRIES):
-                copy_into(scratch, live)
-                start = time.perf_counter()
-                period_prefix(stages, CHUNK, kernel_actions, scratch, returns)
-                tries.append(time.perf_counter() - start)
-            prefix_seconds[stages - 1].append(min(tries))
+            seconds = least_time(
+                lambda stages=stages: period_prefix(
+                    stages, CHUNK, kernel_actions, scratch, returns
+                ),
+                restore,
+            )
+            prefix_seconds[stages - 1].append(seconds - call)
         env.step(actions)
-    env.close()
+    return prefix_seconds
+
+
+def measure_stages(filter_name: str, n_envs: int, rounds: int, warmup: int) -> StageTable:
+    """The kernel's stages of one filter at one N (the module docstring)."""
+    env = quiet_env(filter_name, n_envs)
+    try:
+        prefix_seconds = time_prefixes(env, rounds, warmup)
+    finally:
+        env.close()
     prefixes = [float(np.median(seconds)) / n_envs * 1e9 for seconds in prefix_seconds]
     stages_ns = {STAGES[0]: prefixes[0]}
     for k in range(1, len(STAGES)):
@@ -190,10 +224,28 @@ def measure_loops(filter_name: str, n_envs: int, rounds: int, steps: int) -> Loo
     env = quiet_env(filter_name, n_envs)
     cartpole = CartPoleVectorEnv(num_envs=n_envs)
     cartpole.reset(seed=0)
+    try:
+        seconds = time_loops(env, cartpole, rounds, steps)
+    finally:
+        env.close()
+        cartpole.close()
+    whole_ns, returns_ns, kernel_ns, cartpole_ns = (
+        float(np.median(times)) / (steps * n_envs) * 1e9 for times in seconds
+    )
+    values = (kernel_ns, returns_ns - kernel_ns, whole_ns - returns_ns)
+    parts = dict(zip(LOOP_PARTS, values, strict=True))
+    return LoopTable(filter_name, n_envs, rounds, steps, parts, whole_ns, cartpole_ns)
+
+
+def time_loops(
+    env: SharedControlVectorEnv, cartpole: CartPoleVectorEnv, rounds: int, steps: int
+) -> list[list[float]]:
+    """Seconds of each loop of :func:`measure_loops` per round, after one round of warm-up."""
+    n_envs = env.num_envs
+    state = env.state
     actions = np.zeros(n_envs, dtype=np.float32)
     kernel_actions = np.zeros(n_envs)
     cartpole_actions = np.zeros(n_envs, dtype=np.int64)
-    state = env.state
     loops: tuple[Callable[[], object], ...] = (
         lambda: env.step(actions),
         lambda: state.step_all(kernel_actions, False, False, state.new_returns()),
@@ -208,14 +260,7 @@ def measure_loops(filter_name: str, n_envs: int, rounds: int, steps: int) -> Loo
                 loop()
             if k > 0:
                 times.append(time.perf_counter() - start)
-    env.close()
-    cartpole.close()
-    whole_ns, returns_ns, kernel_ns, cartpole_ns = (
-        float(np.median(times)) / (steps * n_envs) * 1e9 for times in seconds
-    )
-    values = (kernel_ns, returns_ns - kernel_ns, whole_ns - returns_ns)
-    parts = dict(zip(LOOP_PARTS, values, strict=True))
-    return LoopTable(filter_name, n_envs, rounds, steps, parts, whole_ns, cartpole_ns)
+    return seconds
 
 
 def print_tables(stages: StageTable, loops: LoopTable) -> None:
@@ -252,16 +297,24 @@ def main(argv: list[str] | None = None) -> list[tuple[StageTable, LoopTable]]:
     args = parser.parse_args(argv)
     counts = (
         ("--rounds", args.rounds),
-        ("--warmup", args.warmup),
         ("--loop-rounds", args.loop_rounds),
         ("--loop-steps", args.loop_steps),
     )
     for name, value in counts:
         if value < 1:
             parser.error(f"{name}={value} is invalid: must be >= 1")
+    if args.warmup < 0:
+        parser.error(f"--warmup={args.warmup} is invalid: must be >= 0")
     for size in args.sizes:
         if size < 1:
             parser.error(f"--sizes {size} is invalid: every N must be >= 1")
+    for filter_name in args.filters:  # before anything is measured
+        try:
+            quiet_env(filter_name, 1).close()
+        except (KeyError, ValueError) as error:
+            parser.error(f"--filters {filter_name!r} is invalid: {error}")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
     machine = describe_machine()
     print(f"machine: {machine_line(machine)}")
     results = []
@@ -274,7 +327,7 @@ def main(argv: list[str] | None = None) -> list[tuple[StageTable, LoopTable]]:
     if args.json is not None:
         payload = {
             "machine": machine,
-            "arguments": {key: str(value) for key, value in vars(args).items()},
+            "arguments": {**vars(args), "json": str(args.json)},
             "tables": [
                 {"stages": asdict(stages), "loops": {**asdict(loops), "ratio": loops.rate_ratio}}
                 for stages, loops in results

@@ -340,11 +340,16 @@ def test_step_stages_all_stages_step_an_env_as_the_kernel_does():
         step_stages.period_prefix(
             step_stages.BEARINGS_STAGE, CHUNK, actions.astype(np.float64), copy, returns
         )
-        obs, rewards, *_ = env.step(actions)
+        obs, rewards, terminated, truncated, _ = env.step(actions)
         assert np.array_equal(copy.obs[stepped], obs[stepped])
         assert np.array_equal(copy.outputs[stepped], env.state.outputs[stepped], equal_nan=True)
         assert np.array_equal(copy.fstate[stepped], env.state.fstate[stepped], equal_nan=True)
         assert np.array_equal(returns.rewards[stepped], rewards[stepped])
+        assert np.array_equal(returns.terminated[stepped], terminated[stepped])
+        assert np.array_equal(returns.truncated[stepped], truncated[stepped])
+        for name in ("istate", "history", "rng", "done"):
+            mine, kernel = getattr(copy, name)[stepped], getattr(env.state.arrays, name)[stepped]
+            assert np.array_equal(mine, kernel, equal_nan=mine.dtype.kind == "f"), name
         stepped_any |= bool(stepped.any()) and bool((~stepped).any())
     assert stepped_any  # some steps held both stepped and reset envs
 
@@ -352,7 +357,7 @@ def test_step_stages_all_stages_step_an_env_as_the_kernel_does():
 @pytest.mark.slow
 def test_step_stages_prints_each_part_and_the_neighbour(tmp_path, capsys):
     step_stages = load_benchmark("step_stages")
-    out = tmp_path / "stages.json"
+    out = tmp_path / "made" / "stages.json"
     arguments = ["--filters", "none", "--sizes", "16", "--rounds", "3", "--warmup", "5"]
     arguments += ["--loop-rounds", "2", "--loop-steps", "5", "--json", str(out)]
     ((stages, loops),) = step_stages.main(arguments)
@@ -367,5 +372,7 @@ def test_step_stages_prints_each_part_and_the_neighbour(tmp_path, capsys):
     assert written["stages"]["stages_ns"] == stages.stages_ns
     assert written["loops"]["ratio"] == loops.rate_ratio
     assert not out.with_name(out.name + ".partial").exists()
-    with pytest.raises(SystemExit):
-        step_stages.main(["--loop-steps", "0"])
+    assert json.loads(out.read_text())["arguments"]["sizes"] == [16]
+    for wrong in (["--loop-steps", "0"], ["--warmup", "-1"], ["--filters", "no-such-filter"]):
+        with pytest.raises(SystemExit):
+            step_stages.main(wrong)
