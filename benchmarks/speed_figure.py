@@ -21,6 +21,7 @@ through a temporary file and renamed, so an interrupted run leaves no half-writt
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import os
 import re
@@ -28,6 +29,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from shared_env.analysis.io import atomic_write_bytes
 
 #: A step_speed.py row label: "harmonic: single env", "cbf: vector N=1024",
 #: "harmonic: vector N=1024 parallel=False".
@@ -174,11 +177,10 @@ def draw(data: dict[str, Any], path: str | os.PathLike[str]) -> dict[str, Any]:
         + (f"\n{single}" if single else ""),
         fontsize=10,
     )
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(f".{path.name}.partial")
-    figure.savefig(partial, dpi=130, format="png")
+    image = io.BytesIO()
+    figure.savefig(image, dpi=130, format="png")
     plt.close(figure)
-    os.replace(partial, path)
+    atomic_write_bytes(path, image.getvalue())
     return {"rates": rates, "ratios": ratios}
 
 

@@ -49,7 +49,6 @@ cached, so it always matches the kernel).
 from __future__ import annotations
 
 import argparse
-import json
 import time
 import warnings
 from collections.abc import Callable
@@ -59,6 +58,7 @@ from pathlib import Path
 import numpy as np
 from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
+from shared_env.analysis.io import write_json
 from shared_env.analysis.machine import describe_machine, machine_line
 from shared_env.sim import kernel as K
 from shared_env.sim.jit import kernel_njit
@@ -313,8 +313,6 @@ def main(argv: list[str] | None = None) -> list[tuple[StageTable, LoopTable]]:
             quiet_env(filter_name, 1).close()
         except (KeyError, ValueError) as error:
             parser.error(f"--filters {filter_name!r} is invalid: {error}")
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
     machine = describe_machine()
     print(f"machine: {machine_line(machine)}")
     results = []
@@ -327,15 +325,13 @@ def main(argv: list[str] | None = None) -> list[tuple[StageTable, LoopTable]]:
     if args.json is not None:
         payload = {
             "machine": machine,
-            "arguments": {**vars(args), "json": str(args.json)},
+            "arguments": vars(args),
             "tables": [
                 {"stages": asdict(stages), "loops": {**asdict(loops), "ratio": loops.rate_ratio}}
                 for stages, loops in results
             ],
         }
-        temporary = args.json.with_name(args.json.name + ".partial")
-        temporary.write_text(json.dumps(payload, indent=2))
-        temporary.replace(args.json)
+        write_json(args.json, payload)  # atomically; a Path argument is written as its str
     return results
 
 
