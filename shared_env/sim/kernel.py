@@ -5,7 +5,7 @@ One control period of environment ``i`` (Ton, Kan & Mehta 2017, Sec. 2-3)::
     measure     pose the filter sees = true pose + optional Gaussian noise; stored in the
                 position memory of Sec. 3.3
     filter      the compiled filter's step (:mod:`shared_env.filters`), dispatched on its code:
-                for the harmonic filter zones and allocation k_s (Eq. 13-16), goal point on
+                for the harmonic filter zones and allocation k_s (Eq. 9-16), goal point on
                 entering M_d (Sec. 3.3), harmonic field (Eq. 3-8),
                 omega = k_s u_a + (1 - k_s) u_h (Eq. 2, 12), singular-line perturbation
     plant       saturation, actuator lag, exact arc over dt (Eq. 1), clearance along the arc
