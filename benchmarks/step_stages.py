@@ -60,6 +60,7 @@ from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
 from shared_env.analysis.io import write_json
 from shared_env.analysis.machine import describe_machine, machine_line
+from shared_env.filters import list_filters
 from shared_env.sim import kernel as K
 from shared_env.sim.jit import kernel_njit
 from shared_env.sim.layout import O, P
@@ -287,7 +288,14 @@ def print_tables(stages: StageTable, loops: LoopTable) -> None:
 
 def main(argv: list[str] | None = None) -> list[tuple[StageTable, LoopTable]]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--filters", nargs="+", default=["harmonic"])
+    parser.add_argument(
+        "--filters",
+        nargs="+",
+        default=["harmonic"],
+        choices=list_filters(),
+        metavar="FILTER",
+        help=f"filters to measure (harmonic), from {', '.join(list_filters())}",
+    )
     parser.add_argument("--sizes", nargs="+", type=int, default=[1024])
     parser.add_argument("--rounds", type=int, default=200, help="rounds of the stages (200)")
     parser.add_argument("--warmup", type=int, default=200, help="steps before timing (200)")
@@ -308,11 +316,6 @@ def main(argv: list[str] | None = None) -> list[tuple[StageTable, LoopTable]]:
     for size in args.sizes:
         if size < 1:
             parser.error(f"--sizes {size} is invalid: every N must be >= 1")
-    for filter_name in args.filters:  # before anything is measured
-        try:
-            quiet_env(filter_name, 1).close()
-        except (KeyError, ValueError) as error:
-            parser.error(f"--filters {filter_name!r} is invalid: {error}")
     machine = describe_machine()
     print(f"machine: {machine_line(machine)}")
     results = []
