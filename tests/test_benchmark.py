@@ -9,11 +9,13 @@ import signal
 import subprocess
 import sys
 import time
+from concurrent.futures import Executor, Future
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from scipy import stats
 
 from agents import Delayed, GoalSeeking
 from shared_env.analysis.benchmark import (
@@ -45,6 +47,7 @@ from shared_env.analysis.report import (
     tradeoff_figure,
     tradeoff_points,
     wilson_interval,
+    write_report,
 )
 from shared_env.analysis.rollout import run_episode
 from shared_env.cli.benchmark import build_sweep, operator_factory, parse_args
@@ -150,6 +153,21 @@ def test_wilson_bounds_solve_the_score_equation(k, n):
     assert low <= p_hat <= high
 
 
+def test_kept_quantiles_and_intervals_are_scipy_s_and_bad_input_still_raises():
+    for n in (1, 2, 10, 37):
+        for k in range(n + 1):
+            fresh = stats.binomtest(k, n).proportion_ci(0.95, method="wilson")
+            for _ in range(2):  # computed, then kept
+                assert wilson_interval(k, n) == (float(fresh.low), float(fresh.high))
+    for df in (1, 9, 119):
+        assert t_critical(df) == t_critical(df) == float(stats.t.ppf(0.975, df))
+    for _ in range(2):
+        with pytest.raises(ValueError, match="successes=4, n=3"):
+            wilson_interval(4, 3)
+        with pytest.raises(ValueError, match="df=0"):
+            t_critical(0)
+
+
 def test_mean_interval_by_hand_and_nan_left_out():
     mean, low, high, n = mean_interval([1.0, 2.0, 3.0, math.nan])
     assert (mean, n) == (2.0, 3)
@@ -176,6 +194,9 @@ def test_local_processes_and_in_process_give_identical_rows(tmp_path):
     assert len(serial.rows) == TINY.n_episodes
     assert same_rows(serial.rows, pooled.rows)
     files = serial.files
+    # The pool's workers drew the pooled sweep's figures; this process drew the serial one's.
+    for key in ("summary_png", "tradeoff_png"):
+        assert pooled.files[key].read_bytes() == files[key].read_bytes()
     for key in (
         "config",
         "episodes_parquet",
@@ -666,6 +687,31 @@ def _grid_rows(filters, operators, variants, seeds=3):
 
 def _png_size(png: bytes) -> tuple[int, int]:
     return int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")
+
+
+class InlineExecutor(Executor):
+    """Runs each submitted call at once, recording the function's name."""
+
+    def __init__(self) -> None:
+        self.submitted: list[str] = []
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        self.submitted.append(fn.__name__)
+        future: Future = Future()
+        future.set_result(fn(*args, **kwargs))
+        return future
+
+
+def test_a_report_whose_figures_an_executor_draws_writes_the_same_files(tmp_path):
+    rows = _grid_rows(["harmonic", "none"], ["worst-case"], ["paper", "dt=0.1"])
+    here = write_report(rows, ["variant"], tmp_path / "here")
+    executor = InlineExecutor()
+    drawn = write_report(rows, ["variant"], tmp_path / "drawn", executor=executor)
+    assert executor.submitted == ["summary_figure", "tradeoff_figure"]
+    assert list(drawn) == list(here)
+    for key, path in here.items():
+        assert drawn[key].name == path.name
+        assert drawn[key].read_bytes() == path.read_bytes(), key
 
 
 def test_a_filter_that_ignores_an_axis_is_shown_once():

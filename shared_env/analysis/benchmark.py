@@ -38,6 +38,7 @@ local engine.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import hashlib
 import itertools
@@ -49,7 +50,7 @@ import sys
 import threading
 import time
 import warnings
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from multiprocessing import get_context
@@ -67,7 +68,6 @@ from shared_env.analysis.metrics import (
     metric_set_signature,
     timing_metrics,
 )
-from shared_env.analysis.report import write_report
 from shared_env.analysis.rollout import run_batch_episodes, run_episode
 from shared_env.config import EnvConfig
 from shared_env.env import SharedControlEnv
@@ -655,24 +655,18 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
         process.join(timeout=5)
 
 
-def _run_local(
-    pending: list[Cell],
-    operator_factory: OperatorFactory,
-    workers: int,
-    on_done: Callable[[Cell, list[dict]], None],
-) -> None:
-    """Run cells in this process (one worker) or a pool of fresh ("spawn") processes.
+@contextlib.contextmanager
+def _worker_pool(workers: int) -> Iterator[ProcessPoolExecutor | None]:
+    """A pool of ``workers`` fresh ("spawn") processes for the cells and then the report's
+    figures, or None for one worker (everything runs in this process).
 
-    ``on_done`` runs in this process as each cell finishes, so finished cells are saved even if
-    the sweep is interrupted later. Pool workers end with this process: at its death, even by
-    SIGKILL (:func:`_exit_with_parent`), and on any exception here, KeyboardInterrupt included,
-    which ends them before it propagates.
+    The workers end with this process: at its death, even by SIGKILL (:func:`_exit_with_parent`),
+    and on any exception in the block, KeyboardInterrupt included, which ends them at once
+    (queued work is dropped) before it propagates; after a block that ends normally the pool is
+    shut down once its work is done.
     """
     if workers <= 1:
-        for cell in pending:
-            with warnings.catch_warnings():
-                rows = _run_cell_job(cell, operator_factory)
-            on_done(cell, rows)
+        yield None
         return
     pool = ProcessPoolExecutor(
         max_workers=workers,
@@ -681,16 +675,36 @@ def _run_local(
         initargs=(os.getpid(),),
     )
     try:
-        cell_of = {pool.submit(_run_cell_job, cell, operator_factory): cell for cell in pending}
-        futures = set(cell_of)
-        while futures:
-            done, futures = wait(futures, return_when=FIRST_COMPLETED)
-            for future in done:
-                on_done(cell_of[future], future.result())
+        yield pool
     except BaseException:
         _stop_workers(pool)
         raise
     pool.shutdown(wait=True)
+
+
+def _run_local(
+    pending: list[Cell],
+    operator_factory: OperatorFactory,
+    pool: ProcessPoolExecutor | None,
+    on_done: Callable[[Cell, list[dict]], None],
+) -> None:
+    """Run cells on the pool's workers (:func:`_worker_pool`), or in this process without one.
+
+    ``on_done`` runs in this process as each cell finishes, so finished cells are saved even if
+    the sweep is interrupted later.
+    """
+    if pool is None:
+        for cell in pending:
+            with warnings.catch_warnings():
+                rows = _run_cell_job(cell, operator_factory)
+            on_done(cell, rows)
+        return
+    cell_of = {pool.submit(_run_cell_job, cell, operator_factory): cell for cell in pending}
+    futures = set(cell_of)
+    while futures:
+        done, futures = wait(futures, return_when=FIRST_COMPLETED)
+        for future in done:
+            on_done(cell_of[future], future.result())
 
 
 def _project_root() -> str:
@@ -839,25 +853,35 @@ def run_sweep(
         result.ran.append(cell.key())
         bar.update(len(rows))
 
-    try:
-        if pending:
-            if engine == "local":
-                _run_local(pending, operator_factory, workers, on_done)
-            else:
+    local = engine == "local" and bool(pending)
+    # The local pool is kept for the report, whose two figures its workers draw.
+    with _worker_pool(workers if local else 1) as pool:
+        try:
+            if local:
+                _run_local(pending, operator_factory, pool, on_done)
+            elif pending:
                 _run_ray(pending, operator_factory, workers, address, on_done)
-    finally:
-        bar.close()
-    result.rows = [row for cell in cells for row in finished[cell.key()]]
-    if falsify_budget is not None:
-        from shared_env.analysis.benchmark_falsification import falsify_sweep
+        finally:
+            bar.close()
+        result.rows = [row for cell in cells for row in finished[cell.key()]]
+        if falsify_budget is not None:
+            from shared_env.analysis.benchmark_falsification import falsify_sweep
 
-        result.falsification = falsify_sweep(
-            sweep, out, falsify_budget, seed=falsify_seed, progress=progress, resume=resume
-        )
-    if report:
-        files.update(
-            write_report(result.rows, sweep.group_columns, out, falsification=result.falsification)
-        )
+            result.falsification = falsify_sweep(
+                sweep, out, falsify_budget, seed=falsify_seed, progress=progress, resume=resume
+            )
+        if report:
+            from shared_env.analysis.report import write_report
+
+            files.update(
+                write_report(
+                    result.rows,
+                    sweep.group_columns,
+                    out,
+                    falsification=result.falsification,
+                    executor=pool,
+                )
+            )
     result.files = files
     return result
 

@@ -21,9 +21,11 @@ atomically): ``episodes.parquet``, ``episodes.csv``, ``summary.csv``, ``summary.
 
 from __future__ import annotations
 
+import functools
 import io
 import math
 from collections.abc import Mapping, Sequence
+from concurrent.futures import Executor
 from pathlib import Path
 from typing import Any
 
@@ -37,8 +39,11 @@ from shared_env.analysis.metrics import CELL_COLUMNS, METRICS, VARIANT_COLUMN, M
 Z_95 = float(stats.norm.ppf(0.975))
 
 
+@functools.lru_cache(maxsize=1024)
 def t_critical(df: int) -> float:
-    """The 0.975 quantile of Student's t with ``df`` degrees of freedom (df >= 1)."""
+    """The 0.975 quantile of Student's t with ``df`` degrees of freedom (df >= 1). Kept for each
+    df once computed: a summary asks for the same few (its groups' episode counts) thousands of
+    times, and scipy takes about 0.3 ms a call."""
     if df < 1:
         raise ValueError(f"df={df!r} is invalid: must be >= 1")
     return float(stats.t.ppf(0.975, df))
@@ -48,7 +53,14 @@ def wilson_interval(successes: int, n: int) -> tuple[float, float]:
     """95% Wilson score interval of a proportion successes / n (no continuity correction)."""
     if n < 1 or not 0 <= successes <= n:
         raise ValueError(f"successes={successes!r}, n={n!r} are invalid: need 0 <= successes <= n")
-    interval = stats.binomtest(int(successes), int(n)).proportion_ci(0.95, method="wilson")
+    return _wilson_interval(int(successes), int(n))
+
+
+@functools.lru_cache(maxsize=4096)
+def _wilson_interval(successes: int, n: int) -> tuple[float, float]:
+    """:func:`wilson_interval` by scipy, kept for each (successes, n) once computed, as
+    :func:`t_critical` is (a group of n episodes has n + 1 possible counts)."""
+    interval = stats.binomtest(successes, n).proportion_ci(0.95, method="wilson")
     return float(interval.low), float(interval.high)
 
 
@@ -540,32 +552,42 @@ def write_report(
     axes: Sequence[str],
     out: str | Path,
     falsification: Sequence[Mapping[str, Any]] | None = None,
+    executor: Executor | None = None,
 ) -> dict[str, Path]:
     """Write the episode tables, the summary (CSV, Markdown) and the figures into ``out``.
 
     ``axes`` are the columns beyond filter, operator and scenario that group the rows (the
     variant and the sweep's axes). ``falsification`` (rows of
     :func:`~shared_env.analysis.benchmark_falsification.falsify_sweep`) adds the columns
-    ``falsified_worst_clearance`` and ``counterexample`` to the summary."""
+    ``falsified_worst_clearance`` and ``counterexample`` to the summary. With an ``executor``
+    (the sweep's process pool) the two figures are drawn by its workers, each in its own, while
+    this process writes the tables: drawing them is most of the report's time. The files are the
+    same either way."""
     import pandas as pd
 
     out = Path(out)
-    frame = pd.DataFrame(list(rows))
+    rows = list(rows)
+    summary = summarize(rows, axes)
+    if falsification is not None:
+        from shared_env.analysis.benchmark_falsification import attach
+
+        summary = attach(summary, falsification, axes)
+    figures = {"summary_png": (summary_figure, summary), "tradeoff_png": (tradeoff_figure, rows)}
+    drawn = {}
+    if executor is not None:
+        drawn = {key: executor.submit(draw, data, axes) for key, (draw, data) in figures.items()}
+    frame = pd.DataFrame(rows)
     parquet = io.BytesIO()
     frame.to_parquet(parquet, index=False)
     files = {
         "episodes_parquet": atomic_write_bytes(out / "episodes.parquet", parquet.getvalue()),
         "episodes_csv": atomic_write_text(out / "episodes.csv", frame.to_csv(index=False)),
     }
-    summary = summarize(rows, axes)
-    if falsification is not None:
-        from shared_env.analysis.benchmark_falsification import attach
-
-        summary = attach(summary, falsification, axes)
     files["summary_csv"] = atomic_write_text(
         out / "summary.csv", pd.DataFrame(summary).to_csv(index=False)
     )
     files["summary_md"] = atomic_write_text(out / "summary.md", markdown_table(summary, axes))
-    files["summary_png"] = atomic_write_bytes(out / "summary.png", summary_figure(summary, axes))
-    files["tradeoff_png"] = atomic_write_bytes(out / "tradeoff.png", tradeoff_figure(rows, axes))
+    for key, (draw, data) in figures.items():
+        png = drawn[key].result() if key in drawn else draw(data, axes)
+        files[key] = atomic_write_bytes(out / f"{key.removesuffix('_png')}.png", png)
     return files
