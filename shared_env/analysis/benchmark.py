@@ -26,8 +26,9 @@ the metrics changes the keys of the cells it affects. A cell file records the nu
 it must hold and a checksum of them; a file that does not match (:func:`cell_file_problem`) is
 run again with a :class:`CellFileWarning`. Engines: ``"local"`` (a process pool, both cores by
 default, whose workers end with the sweep's process however it ends and, after the cells, draw
-the report's two figures; one worker runs in-process) and ``"ray"`` (a local Ray cluster, or ``address=`` for a running one); both run the
-same :func:`run_cell`, so rows are identical for the same seeds except the timing column.
+the report's two figures; one worker runs in-process) and ``"ray"`` (a local Ray cluster, or
+``address=`` for a running one); both run the same :func:`run_cell`, so rows are identical for
+the same seeds except the timing column.
 
 Operators live in the ``agents`` package, which ``shared_env`` never imports: the caller passes
 ``operator_factory(name, config) -> operator``, which must build the operator for the cell's

@@ -560,8 +560,8 @@ def write_report(
     variant and the sweep's axes). ``falsification`` (rows of
     :func:`~shared_env.analysis.benchmark_falsification.falsify_sweep`) adds the columns
     ``falsified_worst_clearance`` and ``counterexample`` to the summary. With an ``executor``
-    (the sweep's process pool) the two figures are drawn by its workers, each in its own, while
-    this process writes the tables: drawing them is most of the report's time. The files are the
+    (the sweep's process pool) its workers draw the two figures, one figure a worker, while this
+    process writes the tables: drawing them is most of the report's time. The files are the
     same either way."""
     import pandas as pd
 
