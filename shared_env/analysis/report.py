@@ -572,10 +572,13 @@ def write_report(
         from shared_env.analysis.benchmark_falsification import attach
 
         summary = attach(summary, falsification, axes)
-    figures = {"summary_png": (summary_figure, summary), "tradeoff_png": (tradeoff_figure, rows)}
+    figures = {
+        "summary_png": ("summary.png", summary_figure, summary),
+        "tradeoff_png": ("tradeoff.png", tradeoff_figure, rows),
+    }
     drawn = {}
     if executor is not None:
-        drawn = {key: executor.submit(draw, data, axes) for key, (draw, data) in figures.items()}
+        drawn = {key: executor.submit(draw, data, axes) for key, (_, draw, data) in figures.items()}
     frame = pd.DataFrame(rows)
     parquet = io.BytesIO()
     frame.to_parquet(parquet, index=False)
@@ -587,7 +590,7 @@ def write_report(
         out / "summary.csv", pd.DataFrame(summary).to_csv(index=False)
     )
     files["summary_md"] = atomic_write_text(out / "summary.md", markdown_table(summary, axes))
-    for key, (draw, data) in figures.items():
+    for key, (name, draw, data) in figures.items():
         png = drawn[key].result() if key in drawn else draw(data, axes)
-        files[key] = atomic_write_bytes(out / f"{key.removesuffix('_png')}.png", png)
+        files[key] = atomic_write_bytes(out / name, png)
     return files
