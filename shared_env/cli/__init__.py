@@ -72,7 +72,7 @@ def run_command(command: str, argv: Sequence[str]) -> int:
     if not {"-h", "--help"} & set(argv) and not kernel_compiled():
         print(
             "note: the first run of this version on this machine compiles the step kernel "
-            "(about 2 minutes); later runs load it from the cache",
+            "(one to two minutes); later runs load it from the cache",
             file=sys.stderr,
         )
     try:

@@ -30,6 +30,7 @@ else in ``$SHARED_ENV_CACHE_DIR`` or ``~/.cache/shared_env``.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import os
 import tempfile
@@ -130,6 +131,76 @@ def _install_cache_locator() -> None:
 
 _install_cache_locator()
 
+
+def _in_package(function: Any) -> bool:
+    """Whether ``function`` (a Python function) is defined in one of this package's modules."""
+    return (getattr(function, "__module__", None) or "").startswith(f"{_PACKAGE.name}.")
+
+
+class _ScopeSharingCopy:
+    """The ``copy`` module as numba's inliner sees it while it inlines a kernel function: a
+    block of IR is deep-copied with one memo for every block of the same scope, so a scope and
+    its variables are copied once per function instead of once per block
+    (:func:`_install_inline_copy`). Outside such an inline, and for anything but a block, it is
+    the ``copy`` module."""
+
+    def __init__(self) -> None:
+        #: id(scope) -> deepcopy memo, for the inline in progress (None: no sharing)
+        self.memos: dict[int, dict[int, Any]] | None = None
+
+    def deepcopy(self, value: Any, memo: dict[int, Any] | None = None) -> Any:
+        if memo is None and self.memos is not None and hasattr(value, "scope"):
+            memo = self.memos.setdefault(id(value.scope), {})
+        return copy.deepcopy(value, memo)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(copy, name)
+
+
+def _install_inline_copy() -> None:
+    """Make numba's inlining of the kernel's functions copy each function's IR once.
+
+    The kernel's functions are inlined into its entry points at numba's IR level
+    (``inline="always"``, :data:`jit`), and ``InlineWorker.inline_ir`` copies the callee's IR
+    block by block with ``copy.deepcopy``, each block with a memo of its own. Every variable
+    refers to the function's scope, which holds every variable of the function, so each block's
+    copy copied the whole scope again: the work grew as blocks times variables, and for the
+    step's entry, which inlines the whole control period, it was most of the first compile
+    (``batch_chunks`` took 225 s before and 81 s after on a 2 GHz Zen 1 core). Here the blocks
+    of one scope are copied with one memo, as a single ``deepcopy`` of the function would copy
+    them. The copy is the same IR with the sharing of the original (one scope, one object per
+    variable), which the inliner then renames and merges into the caller's scope as before;
+    the compiled code is the same, byte for byte (``tests/test_jit.py`` compares the
+    assembly). The memos last for one ``inline_ir`` call, so every inline copies afresh.
+
+    Only the inlining of functions of this package is changed; numba versions whose inliner is
+    laid out differently compile as before.
+    """
+    try:
+        from numba.core import inline_closurecall
+    except ImportError:  # pragma: no cover - numba without the inliner module
+        return
+    worker = getattr(inline_closurecall, "InlineWorker", None)
+    original = getattr(worker, "inline_ir", None)
+    if original is None or getattr(inline_closurecall, "copy", None) is not copy:
+        return  # another layout, or installed already
+    shared = _ScopeSharingCopy()
+
+    def inline_ir(self: Any, caller_ir: Any, block: Any, i: int, callee_ir: Any, *args, **kwargs):
+        outer = shared.memos
+        function = getattr(getattr(callee_ir, "func_id", None), "func", None)
+        shared.memos = {} if _in_package(function) else None
+        try:
+            return original(self, caller_ir, block, i, callee_ir, *args, **kwargs)
+        finally:
+            shared.memos = outer
+
+    inline_closurecall.copy = shared
+    worker.inline_ir = inline_ir
+
+
+_install_inline_copy()
+
 _MARKED: list[bool] = []
 
 
@@ -143,7 +214,7 @@ def _marker_folder() -> Path:
 def kernel_compiled() -> bool:
     """Whether this machine has run the kernel of these sources before, so that its compiled
     code loads from the cache (always True with ``NUMBA_DISABLE_JIT``). The command line says
-    when it is False that the first run compiles (about 2 minutes)."""
+    when it is False that the first run compiles (one to two minutes)."""
     if numba.config.DISABLE_JIT:
         return True
     return (_marker_folder() / f"kernel-{_STAMP[:16]}.compiled").exists()
