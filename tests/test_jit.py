@@ -24,8 +24,8 @@ def test_the_kernel_divides_with_numpys_error_model():
     assert (fx, fy) == (-0.5, -0.0)
 
 
-#: Compiles the kernel's observation writer (which inlines five levels of kernel functions) in a
-#: fresh process, uncached, with the inliner's shared copy on or off, and prints a digest of
+#: Compiles the kernel's observation writer (which inlines several levels of kernel functions)
+#: in a fresh process, uncached, with the inliner's shared copy on or off, and prints a digest of
 #: the assembly.
 _COMPILE_OBSERVATION = """
 import hashlib, sys
@@ -42,7 +42,7 @@ print(hashlib.sha256(compiled.inspect_asm(compiled.signatures[0]).encode()).hexd
 
 def test_the_shared_copy_of_inlined_ir_compiles_to_the_same_assembly():
     """The inliner's copy that shares each function's scope between its blocks
-    (jit._install_inline_copy, which cut the first compile by two thirds) gives machine code
+    (jit._install_inline_copy, which cut the first compile by about 60%) gives machine code
     identical, byte for byte, to numba's own copy: the same kernel function compiled in two
     fresh processes, with the shared copy and with numba's, prints the same digest."""
     digests = []
