@@ -80,6 +80,15 @@ def _writable(folder: str | Path) -> bool:
     return True
 
 
+def _in_package(path: str) -> bool:
+    """Whether the source file ``path`` lies inside this package: the functions whose compiled
+    code the kernel's cache keeps and whose inlining :func:`_install_inline_copy` changes."""
+    try:
+        return Path(path).resolve().is_relative_to(_PACKAGE)
+    except (OSError, ValueError):
+        return False
+
+
 def _install_cache_locator() -> None:
     try:
         from numba.core import caching
@@ -117,11 +126,7 @@ def _install_cache_locator() -> None:
 
         @classmethod
         def from_function(cls, py_func, py_file):
-            try:
-                inside = Path(py_file).resolve().is_relative_to(_PACKAGE)
-            except (OSError, ValueError):
-                return None
-            if not inside or not os.path.exists(py_file):
+            if not _in_package(py_file) or not os.path.exists(py_file):
                 return None
             return super().from_function(py_func, py_file)
 
@@ -130,11 +135,6 @@ def _install_cache_locator() -> None:
 
 
 _install_cache_locator()
-
-
-def _in_package(function: Any) -> bool:
-    """Whether ``function`` (a Python function) is defined in one of this package's modules."""
-    return (getattr(function, "__module__", None) or "").startswith(f"{_PACKAGE.name}.")
 
 
 class _ScopeSharingCopy:
@@ -188,8 +188,8 @@ def _install_inline_copy() -> None:
 
     def inline_ir(self: Any, caller_ir: Any, block: Any, i: int, callee_ir: Any, *args, **kwargs):
         outer = shared.memos
-        function = getattr(getattr(callee_ir, "func_id", None), "func", None)
-        shared.memos = {} if _in_package(function) else None
+        source = getattr(getattr(callee_ir, "func_id", None), "filename", None)
+        shared.memos = {} if source is not None and _in_package(source) else None
         try:
             return original(self, caller_ir, block, i, callee_ir, *args, **kwargs)
         finally:
