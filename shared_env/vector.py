@@ -22,14 +22,19 @@ from shared_env.sim.state import KernelState
 __all__ = ["PARALLEL_MIN_ENVS", "SharedControlVectorEnv"]
 
 
+#: The autoreset modes the vector env implements (gymnasium's DISABLED is not one of them).
+AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+
+
 def _autoreset_mode(value: AutoresetMode | str) -> AutoresetMode:
-    if isinstance(value, AutoresetMode):
-        return value
     try:
-        return AutoresetMode(value)
-    except ValueError as error:
-        known = [m.value for m in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)]
-        raise ValueError(f"autoreset_mode={value!r} is invalid: choose from {known}") from error
+        mode = AutoresetMode(value)
+    except ValueError:
+        mode = None
+    if mode not in AUTORESET_MODES:
+        known = [m.value for m in AUTORESET_MODES]
+        raise ValueError(f"autoreset_mode={value!r} is invalid: choose from {known}")
+    return mode
 
 
 class SharedControlVectorEnv(VectorEnv):
@@ -84,6 +89,8 @@ class SharedControlVectorEnv(VectorEnv):
             raise ValueError(
                 f"render_mode={render_mode!r} is invalid for the vector env: render a single env"
             )
+        if parallel is not None and not isinstance(parallel, (bool, np.bool_)):
+            raise ValueError(f"parallel={parallel!r} is invalid: expected True, False or None")
         parts = assemble(
             scenario, filter, config, reward, "SharedControlVectorEnv", max_episode_steps
         )
@@ -148,6 +155,11 @@ class SharedControlVectorEnv(VectorEnv):
             seeds: list[int | None] = [None] * self.num_envs
         elif isinstance(seed, (int, np.integer)):
             seeds = [int(seed) + i for i in range(self.num_envs)]
+        elif isinstance(seed, (str, bytes)) or not isinstance(seed, (Sequence, np.ndarray)):
+            raise ValueError(
+                f"seed={seed!r} is invalid: expected an int, a sequence of {self.num_envs} "
+                "ints or None, or None"
+            )
         else:
             seeds = list(seed)
             if len(seeds) != self.num_envs:
@@ -163,6 +175,7 @@ class SharedControlVectorEnv(VectorEnv):
             self.state.reset(i, start, target)
         self.state.done[mask] = 0
         self._started = True
+        self.state.reclaim()  # the rows not reset: the state's values, not the caller's array
         return self.state.obs.copy(), self.state.infos()
 
     def step(
@@ -173,11 +186,13 @@ class SharedControlVectorEnv(VectorEnv):
         actions = validate_actions(actions, self.num_envs, self._actions)
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         state = self.state
+        # NEXT_STEP: the envs that ended at the last step are reset by this one, not stepped.
+        resetting = None if same_step or self.reward_fn is None else state.done != 0
         returns = state.new_returns()
         self.threads.step(state, actions, same_step, returns)
         ended = same_step and np.count_nonzero(state.done) > 0
         done = state.done != 0 if ended else None
-        rewards = returns.rewards if self.reward_fn is None else self._rewards(done)
+        rewards = returns.rewards if self.reward_fn is None else self._rewards(done, resetting)
         infos = state.step_infos(returns)
         if ended:
             final_obs = np.full(self.num_envs, None, dtype=object)
@@ -189,10 +204,15 @@ class SharedControlVectorEnv(VectorEnv):
             infos["_final_info"] = done
         return returns.obs, rewards, returns.terminated, returns.truncated, infos
 
-    def _rewards(self, final: np.ndarray | None) -> np.ndarray:
-        """``reward_fn`` of every env's info; for the envs in ``final``, of their ended episode."""
+    def _rewards(self, final: np.ndarray | None, resetting: np.ndarray | None) -> np.ndarray:
+        """``reward_fn`` of every env's info; for the envs in ``final``, of their ended episode;
+        0 for the envs in ``resetting``, whose step was a NEXT_STEP reset (as the built-in
+        reward, and without a call: no transition happened)."""
         rewards = np.empty(self.num_envs)
         for i in range(self.num_envs):
+            if resetting is not None and resetting[i]:
+                rewards[i] = 0.0
+                continue
             use_final = final is not None and final[i]
             info = self.state.info(i, final=use_final)
             rewards[i] = float(self.reward_fn(info))

@@ -179,6 +179,54 @@ def test_a_partial_reset_leaves_the_last_returns_alone(mode):
     assert vec.state.time(0) == 0.0 and vec.state.time(1) > 0.0
 
 
+@pytest.mark.parametrize("mask", [[True, False, False, False], [False] * 4])
+def test_what_the_caller_writes_into_returned_observations_stays_theirs(mask):
+    """A caller may write into the observations a step returned (normalise them in place): the
+    next partial reset, and the step after it, give the rows as the env has them."""
+
+    def run(edit: bool) -> tuple[np.ndarray, np.ndarray]:
+        vec = SharedControlVectorEnv(4, scenario="random", config={"guarantees": "ignore"})
+        vec.reset(seed=3)
+        for _ in range(5):
+            obs = vec.step(np.full((4, 1), 0.3))[0]
+        if edit:
+            obs -= 1000.0
+        after_reset = vec.reset(options={"reset_mask": np.array(mask)})[0]
+        return after_reset, vec.step(np.full((4, 1), -0.2))[0]
+
+    edited, untouched = run(edit=True), run(edit=False)
+    assert np.array_equal(edited[0], untouched[0])
+    assert np.array_equal(edited[1], untouched[1])
+
+
+@pytest.mark.parametrize("k_obs", [1, 3, 8])
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
+def test_an_observation_is_written_again_from_the_state_bit_for_bit(k_obs, mode):
+    """kernel.rewrite_observations (what a reset uses to take the observation array back from
+    the caller) gives every row the last step wrote, and leaves the kept obstacle order alone:
+    with fewer slots than obstacles (the selection) and with more (the kept order), through
+    autoresets and with sensor noise."""
+    from shared_env.sim import kernel as K
+    from shared_env.sim.layout import I
+
+    config = {
+        "guarantees": "ignore",
+        "obstacles_observed": k_obs,
+        "max_steps": 40,
+        "robot": {"position_noise": 0.02, "heading_noise": 0.02},
+    }
+    vec = SharedControlVectorEnv(6, scenario="random", config=config, autoreset_mode=mode)
+    state = vec.state
+    vec.reset(seed=7)
+    for action in np.random.default_rng(8).uniform(-1, 1, (90, 6, 1)):
+        obs = vec.step(action)[0].copy()
+        order = state.istate[:, I.OBS_ORDER].copy()
+        state.obs[:] = np.nan  # what is compared below is what the rewrite wrote
+        state.call(K.rewrite_observations, state.arrays)
+        assert np.array_equal(state.obs, obs)
+        assert np.array_equal(state.istate[:, I.OBS_ORDER], order)
+
+
 def test_a_step_without_returns_leaves_the_last_returns_alone():
     vec = SharedControlVectorEnv(4, scenario="random", config={"guarantees": "ignore"})
     vec.reset(seed=3)

@@ -101,6 +101,44 @@ def test_next_step_ignores_the_action_of_a_resetting_env():
     assert np.all(info["t"][done] == 0.0)
 
 
+def test_a_reward_callable_is_not_called_for_a_next_step_reset():
+    """The step that only resets an env (NEXT_STEP) made no transition: its reward is 0, as the
+    built-in reward's, and a reward callable is not asked for one."""
+    seen = []
+
+    def reward(info):
+        seen.append(float(info["t"]))
+        return 1.0
+
+    config = {"guarantees": "ignore", "max_steps": 2}
+    vec = SharedControlVectorEnv(num_envs=2, config=config, reward=reward)
+    vec.reset(seed=0)
+    rewards = [vec.step(np.zeros((2, 1)))[1] for _ in range(5)]
+    assert [r.tolist() for r in rewards] == [[1.0] * 2, [1.0] * 2, [0.0] * 2, [1.0] * 2, [1.0] * 2]
+    assert seen == [0.05, 0.05, 0.1, 0.1, 0.05, 0.05, 0.1, 0.1]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "expected"),
+    [
+        ({"autoreset_mode": "Disabled"}, r"autoreset_mode='Disabled' is invalid"),
+        ({"autoreset_mode": gym.vector.AutoresetMode.DISABLED}, "choose from"),
+        ({"parallel": "no"}, r"parallel='no' is invalid"),
+        ({"parallel": 1}, r"parallel=1 is invalid"),
+    ],
+)
+def test_vector_env_rejects_bad_arguments(kwargs, expected):
+    with pytest.raises(ValueError, match=expected):
+        SharedControlVectorEnv(num_envs=2, config={"guarantees": "ignore"}, **kwargs)
+
+
+@pytest.mark.parametrize("seed", [1.5, "3", object()])
+def test_vector_reset_rejects_a_seed_that_is_neither_int_nor_sequence(seed):
+    vec = SharedControlVectorEnv(num_envs=2, config={"guarantees": "ignore"})
+    with pytest.raises(ValueError, match="seed=.* is invalid: expected an int"):
+        vec.reset(seed=seed)
+
+
 def test_vector_env_rejects_bad_actions():
     vec = SharedControlVectorEnv(num_envs=3, config={"guarantees": "ignore"})
     vec.reset(seed=0)

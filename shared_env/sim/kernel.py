@@ -331,6 +331,21 @@ def write_observation_at(i: int, a, defer_bearings: bool, target_distance: float
         write_bearings(i, i + 1, a)
 
 
+@jit_entry
+def rewrite_observations(a) -> None:
+    """Every env's observation row again from its state (:func:`write_observation`).
+
+    An observation is a function of the env's state (its pose, speed, rate and allocation, the
+    distances in ``a.scratch`` and the order in ``istate[i, I.OBS_ORDER]``, which the rewrite
+    leaves as it is), so this gives the rows the last step or reset wrote, bit for bit; the
+    batch calls it when it takes its observation array back from a caller who may have written
+    into it (:meth:`shared_env.sim.state.KernelState.reclaim`)."""
+    n = a.obs.shape[0]
+    for i in range(n):
+        write_observation(i, a, True)
+    write_bearings(0, n, a)
+
+
 @jit
 def _clear_of(
     px: float, py: float, obstacles, n_obstacles: int, radius_column: int, extra: float

@@ -150,7 +150,7 @@ class KernelState:
 
     def reset(self, i: int, start: Any = None, target: Any = None) -> None:
         """Draw and start a new episode for env i; ValueError if the scenario cannot be drawn."""
-        self._reclaim()
+        self.reclaim()
         self._reset_env(i, start, target)
 
     def _reset_env(self, i: int, start: Any = None, target: Any = None) -> None:
@@ -208,7 +208,7 @@ class KernelState:
         autoreset: the kernel's only compiled copy of the control period.
         """
         if self._lent:
-            self._reclaim()
+            self.reclaim()
         self._step_env(i, action)
 
     def _step_env(self, i: int, action: float) -> None:
@@ -260,7 +260,7 @@ class KernelState:
         """
         mode = K.AUTORESET_SAME_STEP if same_step else K.AUTORESET_NEXT_STEP
         if returns is None:
-            self._reclaim()
+            self.reclaim()
             self._step_batch(actions, mode, parallel, self.no_returns)
             return
         previous = (self.obs, self.outputs)
@@ -270,10 +270,12 @@ class KernelState:
             self._step_batch(actions, mode, parallel, returns)
         except BaseException:
             # The step's arrays stay the state's own: the rows it did not reach keep the
-            # previous step's values, so the state is as the error left it and not uninitialised.
+            # previous step's outputs, and every observation row is written from the state
+            # again (the previous array is the caller's, who may have written into it), so the
+            # state is as the error left it and not uninitialised.
             rows = self._unwritten
-            self.obs[rows] = previous[0][rows]
             self.outputs[rows] = previous[1][rows]
+            self.call(K.rewrite_observations, self.arrays)
             raise
 
     def _step_batch(
@@ -341,12 +343,16 @@ class KernelState:
         self._use(returns.obs, returns.outputs)
         self._lent = True
 
-    def _reclaim(self) -> None:
+    def reclaim(self) -> None:
         """Before anything but a step with returns writes ``obs`` or ``outputs`` (a reset, a step
-        without returns): copies of the arrays the last step returned become the state's own,
-        so that what the caller holds is never written again."""
+        without returns): arrays of the batch's own replace the ones the last step returned,
+        so that what the caller holds is never written again. The outputs are copied (the
+        caller only sees copies of them, through the info); the observations, which the caller
+        holds and may have written into, are written again from the state
+        (:func:`kernel.rewrite_observations`)."""
         if self._lent:
-            self._use(self.obs.copy(), self.outputs.copy())
+            self._use(np.empty_like(self.obs), self.outputs.copy())
+            self.call(K.rewrite_observations, self.arrays)
             self._lent = False
 
     def _use(self, obs: np.ndarray, outputs: np.ndarray) -> None:
@@ -443,7 +449,7 @@ class KernelState:
 
     def step_infos(self, returns: K.StepReturns) -> BatchInfo:
         """:meth:`infos` of a step from the arrays the kernel wrote into ``returns``, read without
-        a copy: its outputs are the state's own until the next step or reset (:meth:`_reclaim`)
+        a copy: its outputs are the state's own until the next step or reset (:meth:`reclaim`)
         replaces them, and its state snapshot is the info's alone."""
         source = _InfoSource(returns.outputs, returns.state, self.every_env)
         return BatchInfo(_INFO_RECIPES, source.make)
