@@ -118,6 +118,7 @@ def _wrapping(cls: type[Wrapper]) -> Callable[..., BaseOperator]:
             raise ValueError(f"inner_kwargs={inner_kwargs!r} is invalid: inner is not a name")
         return _call(cls, config, inner, **kwargs)
 
+    factory.wraps = cls  # type: ignore[attr-defined]  # its keywords, for check_operator_spec
     factory.__doc__ = (
         f"{cls.__name__} around ``inner`` (an operator or a name, default 'goal-seeking'; "
         "``inner_kwargs`` build a named one; the env's configuration reaches both)."
@@ -138,6 +139,9 @@ def _persistent_turn(
     elif approach_kwargs:
         raise ValueError(f"approach_kwargs={approach_kwargs!r} is invalid: approach is not a name")
     return _call(PersistentTurn, config, approach=approach, **kwargs)
+
+
+_persistent_turn.wraps = PersistentTurn  # type: ignore[attr-defined]
 
 
 #: Operators by the name the scripts accept; each factory takes keyword arguments.
@@ -184,6 +188,42 @@ ENV_SETTING_KEYS = {"u_h_max": "U_h", "dt": "dt"}
 def _parameters(factory: Callable[..., Any]) -> Mapping[str, inspect.Parameter]:
     target = factory.__init__ if inspect.isclass(factory) else factory
     return inspect.signature(target).parameters
+
+
+def _keywords(factory: Callable[..., Any]) -> set[str] | None:
+    """The keyword arguments ``factory`` takes (a wrapper's and its wrapped class's), or None
+    when it takes any."""
+    params = _parameters(factory)
+    named = {n for n, p in params.items() if p.kind is not p.VAR_KEYWORD and n != "self"}
+    if len(named) == len(params) - ("self" in params):
+        return named
+    wrapped = getattr(factory, "wraps", None)
+    if wrapped is None:
+        return None
+    inner = _keywords(wrapped)
+    return None if inner is None else named | inner
+
+
+def check_operator_spec(spec: str) -> None:
+    """ValueError unless ``spec`` names a known operator with keyword arguments its factory
+    takes (an inner operator's spec, ``inner=`` or ``approach=``, checked the same way); no
+    operator is built, so this is what a command line checks its ``--operator`` with."""
+    base, kwargs = parse_operator_spec(spec)
+    if base not in OPERATORS:
+        raise ValueError(f"operator={base!r} is invalid: known operators are {sorted(OPERATORS)}")
+    accepted = _keywords(OPERATORS[base])
+    if accepted is not None:
+        accepted |= set(ENV_SETTINGS)
+        for key in kwargs:
+            if key not in accepted:
+                shown = sorted(accepted - {"config", "inner_kwargs", "approach_kwargs"})
+                raise ValueError(
+                    f"operator {spec!r} is invalid: {base} takes no argument {key!r} "
+                    f"(it takes {shown})"
+                )
+    for key in ("inner", "approach"):
+        if isinstance(kwargs.get(key), str):
+            check_operator_spec(kwargs[key])
 
 
 def _call(factory: Callable[..., Any], config: EnvConfig | None, *args: Any, **kwargs: Any) -> Any:
@@ -276,8 +316,7 @@ def make_operator(
     if not isinstance(name, str):
         raise ValueError(f"operator={name!r} is invalid: give an operator name")
     base, spec_kwargs = parse_operator_spec(name)
-    if base not in OPERATORS:
-        raise ValueError(f"operator={base!r} is invalid: known operators are {sorted(OPERATORS)}")
+    check_operator_spec(name)
     for key in spec_kwargs.keys() & kwargs.keys():
         raise ValueError(f"operator {name!r}: {key!r} is given in the spec and as a keyword")
     kwargs = {**spec_kwargs, **kwargs}
@@ -327,6 +366,7 @@ __all__ = [
     "Waypoints",
     "WorstCaseAdversary",
     "Wrapper",
+    "check_operator_spec",
     "make_operator",
     "parse_operator_spec",
 ]

@@ -1,4 +1,5 @@
-"""Reproduce the experiments of Sec. 4 of the paper: Tables I-III and Figs. 7-16.
+"""`shared-env reproduce` as a script (the command lives in shared_env/cli/reproduce.py), writing
+into the repository's docs/ unless ``--out`` is given.
 
     python scripts/reproduce_paper.py             # writes docs/reproduction.md and its figures
     python scripts/reproduce_paper.py --out DIR   # the same into DIR (DIR/reproduction.md)
@@ -14,31 +15,20 @@ then entered as ``PAPER_ROBOT_SETTING`` / ``ROBOT_PROFILES["paper-robot"]``.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
-from shared_env.analysis import reproduction
+from shared_env.cli import run_command
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=DOCS, help="folder of reproduction.md")
-    parser.add_argument("--search", action="store_true", help="search the paper-robot setting")
-    parser.add_argument("--samples", type=int, default=24, help="random points of the search")
-    parser.add_argument("--iterations", type=int, default=30, help="Nelder-Mead evaluations")
-    args = parser.parse_args(argv)
-    if args.search:
-        best, history = reproduction.search_paper_robot(args.samples, args.iterations)
-        path = reproduction.write_search(history, args.out / "reproduction")
-        print(f"best: {best.describe()}\nevaluations written to {path}")
-        return 0
-    path = reproduction.write_report(args.out)
-    print(f"report written to {path}")
-    return 0
+    """``shared-env reproduce`` with ``--out`` defaulting to the repository's docs/."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    given = any(a == "--out" or a.startswith("--out=") for a in args)
+    return run_command("reproduce", args if given else ["--out", str(DOCS), *args])
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

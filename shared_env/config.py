@@ -549,7 +549,11 @@ def overrides_from_text(text: str | None) -> dict[str, Any]:
     if text is None or not text.strip():
         return {}
     path = Path(text)
-    if path.suffix.lower() in (".json", ".toml", ".yaml", ".yml") and path.exists():
+    if path.suffix.lower() in (".json", ".toml", ".yaml", ".yml") and not text.lstrip().startswith(
+        "{"
+    ):
+        if not path.is_file():
+            raise ConfigError(f"config={text!r} is invalid: no such file")
         return load_config(path).to_dict()
     try:
         data = json.loads(text)

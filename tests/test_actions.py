@@ -158,3 +158,13 @@ def test_a_float32_batch_steps_like_the_same_float64_batch():
         steps = [env.step(a.astype(cast))[0] for a in actions]
         results.append(np.array(steps))
     np.testing.assert_array_equal(results[0], results[1])
+
+
+def test_a_masked_array_with_masked_entries_is_refused_and_one_without_is_its_data():
+    masked = np.ma.array([0.3, 0.1], mask=[True, False])
+    with pytest.raises(ValueError, match=re.escape("entries [0] are masked")):
+        validate_actions(masked, 2)
+    with pytest.raises(ValueError, match=re.escape("entries [0] are masked")):
+        validate_action(np.ma.array([0.3], mask=[True]))
+    assert validate_actions(np.ma.array([0.3, 0.1], mask=[False, False]), 2).tolist() == [0.3, 0.1]
+    assert validate_action(np.ma.array([0.25], mask=[False])) == 0.25

@@ -56,6 +56,19 @@ def test_usage_and_unknown_commands(capsys):
         (["train", "cooperative", "--time-limit", "0"], "'0' is invalid: must be finite and > 0"),
         (["train", "cooperative", "--time-limit", "nan"], "'nan' is invalid"),
         (["train", "cooperative", "--time-limit", "soon"], "expected a number of seconds"),
+        (["rollout", "--seed", "-5"], "'-5' is invalid: expected an integer >= 0"),
+        (["rollout", "--config", "missing.json"], "config='missing.json' is invalid: no such file"),
+        (["rollout", "--operator", "delayed(nosuch=1)"], "delayed takes no argument 'nosuch'"),
+        (["rollout", "--episodes", "0"], "'0' is invalid: expected an integer >= 1"),
+        (["evaluate", "--episodes", "many"], "'many' is invalid: expected an integer >= 1"),
+        (["benchmark", "--workers", "0"], "'0' is invalid: expected an integer >= 1"),
+        (["benchmark", "--seeds", "0"], "'0' is invalid: expected an integer >= 1"),
+        (["benchmark", "--first-seed", "-4"], "'-4' is invalid: expected an integer >= 0"),
+        (["falsify", "--seed", "-1"], "'-1' is invalid: expected an integer >= 0"),
+        (["falsify", "--population", "2"], "'2' is invalid: expected an integer >= 4"),
+        (["falsify", "--budget", "0"], "'0' is invalid: expected an integer >= 1"),
+        (["teleop", "--max-steps", "-1"], "'-1' is invalid: expected an integer >= 1"),
+        (["train", "cooperative", "--steps", "-5"], "'-5' is invalid: expected an integer >= 1"),
     ],
 )
 def test_bad_names_end_with_one_error_line_and_status_2(argv, expected, capsys):
@@ -71,7 +84,7 @@ def test_help_imports_no_heavy_module():
     code = (
         "import sys\n"
         "from shared_env.cli import main\n"
-        f"for command in {sorted(set(cli.COMMANDS) - {'reproduce'})!r}:\n"
+        f"for command in {sorted(cli.COMMANDS)!r}:\n"
         "    try:\n"
         "        main([command, '--help'])\n"
         "    except SystemExit:\n"
@@ -112,6 +125,67 @@ def test_a_command_missing_from_the_installation_is_one_line(monkeypatch, capsys
     assert cli.main(["reproduce"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not available" in err[0]
+
+
+def test_reproduce_writes_the_report_into_out_and_the_script_into_docs(tmp_path, monkeypatch):
+    from shared_env.analysis import reproduction
+
+    written = []
+
+    def write_report(out):
+        written.append(Path(out))
+        return Path(out) / "reproduction.md"
+
+    monkeypatch.setattr(reproduction, "write_report", write_report)
+    assert cli.main(["reproduce", "--out", str(tmp_path / "report")]) == 0
+    assert cli.main(["reproduce"]) == 0
+    assert load_script("reproduce_paper").main([]) == 0
+    assert written == [tmp_path / "report", Path("runs/reproduce"), ROOT / "docs"]
+
+
+@pytest.mark.parametrize(
+    ("extra", "expected"),
+    [(["--out", "FILE"], "it exists and is not a folder"), (["--samples", "0"], "'0' is invalid")],
+)
+def test_reproduce_checks_its_arguments_before_it_runs(extra, expected, tmp_path, capsys):
+    argv = [tmp_path.joinpath("f").as_posix() if a == "FILE" else a for a in extra]
+    tmp_path.joinpath("f").write_text("")
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["reproduce", *argv])
+    assert exit_info.value.code == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "error:" in lines[0] and expected in lines[0]
+
+
+@pytest.mark.parametrize("command", ["rollout", "falsify", "benchmark", "evaluate"])
+def test_an_output_folder_that_cannot_be_one_is_refused_before_the_work(
+    command, tmp_path, monkeypatch, capsys
+):
+    """``--out`` naming a file, or a folder this process cannot write into, is one ``error:``
+    line before anything runs (a falsifier's search is not lost at the end)."""
+    import os
+
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    real_access = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: Path(p) != locked and real_access(p, mode))
+    for out, expected in [(afile, "it exists and is not a folder"), (locked / "x", "not writable")]:
+        with pytest.raises(SystemExit) as exit_info:
+            cli.main([command, "--out", str(out)])
+        assert exit_info.value.code == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and "error:" in lines[0] and expected in lines[0]
+
+
+def test_ctrl_c_ends_a_command_with_one_line_and_status_130(monkeypatch, capsys):
+    def interrupted(argv):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("shared_env.cli.falsify.main", interrupted)
+    assert cli.main(["falsify"]) == 130
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "shared-env falsify: interrupted"
 
 
 def test_scripts_are_thin_wrappers_of_the_commands():
@@ -195,10 +269,26 @@ def test_train_kinds_match_the_trainer():
         ('{"policy_kwargs": 3}', "policy_kwargs must be an object"),
     ],
 )
-def test_bad_ppo_overrides_are_one_line(ppo, match):
+def test_bad_ppo_overrides_are_one_line(ppo, match, capsys):
     pytest.importorskip("stable_baselines3")
-    with pytest.raises(SystemExit, match=match):
-        cli.main(["train", "cooperative", "--ppo", ppo, "--no-progress"])
+    assert cli.main(["train", "cooperative", "--ppo", ppo, "--no-progress"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines[-1].startswith("shared-env train: error: ") and match in lines[-1]
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["rollout", "--scenario", "paper-single", "--start", "Z9"], "named starts are"),
+        (["falsify", "--families", "spiral"], "'spiral' is not one of"),
+        (["benchmark", "--set", "dt=0.1,0.2"], "one value only"),
+    ],
+)
+def test_a_bad_value_found_after_parsing_is_one_error_line_and_status_2(argv, expected, capsys):
+    assert cli.main(argv) == 2
+    lines = [line for line in capsys.readouterr().err.strip().splitlines() if "note:" not in line]
+    assert len(lines) == 1 and lines[0].startswith(f"shared-env {argv[0]}: error: ")
+    assert expected in lines[0]
 
 
 @pytest.mark.slow

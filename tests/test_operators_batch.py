@@ -246,6 +246,24 @@ def test_operator_specs_carry_keyword_arguments():
         make_operator("delayed(tau=0.3)", tau=0.2)
 
 
+@pytest.mark.parametrize(
+    ("spec", "expected"),
+    [
+        ("delayed(nosuch=1)", "delayed takes no argument 'nosuch'"),
+        ("noisy(inner=delayed(tua=0.2), eps=0.5)", "delayed takes no argument 'tua'"),
+        ("persistent-turn(approach=crossover(gian=2))", "crossover takes no argument 'gian'"),
+        ("worst-case(tau=1)", "worst-case takes no argument 'tau'"),
+    ],
+)
+def test_an_argument_an_operator_does_not_take_is_named_before_anything_is_built(spec, expected):
+    from agents import check_operator_spec
+
+    with pytest.raises(ValueError, match=expected):
+        check_operator_spec(spec)
+    with pytest.raises(ValueError, match=expected):
+        make_operator(spec)
+
+
 def test_a_single_env_info_is_read_as_a_batch_of_one():
     from agents.base import SingleEnvInfo, batch_info_of
 

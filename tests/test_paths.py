@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -292,3 +293,38 @@ def test_a_failed_autoreset_leaves_no_uninitialised_rows(monkeypatch):
     assert not (state.obs == np.float32(SENTINEL)).any()
     assert not (state.outputs == SENTINEL).any()
     assert np.array_equal(state.obs[1], last[1])
+
+
+class ReturnsThis:
+    """A Python filter that returns a fixed value, whatever it is."""
+
+    def __init__(self, result):
+        self.result = result
+
+    def reset(self, *args):
+        pass
+
+    def __call__(self, state, u_h, dt):
+        return self.result
+
+
+@pytest.mark.parametrize(
+    ("result", "expected"),
+    [
+        ((0.1, None), "returned None as its step: expected (omega, FilterStep)"),
+        (0.1, "returned 0.1: expected (omega, FilterStep)"),
+        ((0.1, 2, 3), "expected (omega, FilterStep)"),
+        (("fast", None), "expected (omega, FilterStep) with a finite omega"),
+        ((np.nan, None), "returned omega=nan: must be finite"),
+        ("zone", "zone='bogus': choose from ['danger', 'hysteresis', 'safe']"),
+    ],
+)
+def test_what_a_python_filter_returns_is_checked_and_named(result, expected):
+    from shared_env import FilterStep
+
+    if result == "zone":
+        result = (0.1, FilterStep(0.1, 0.0, zone="bogus"))
+    env = SharedControlEnv(filter=ReturnsThis(result), config={"guarantees": "ignore"})
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=re.escape(expected)):
+        env.step(np.zeros(1))

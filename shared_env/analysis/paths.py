@@ -8,6 +8,7 @@ written, so that a bad path ends a script with one line instead of a traceback a
 from __future__ import annotations
 
 import argparse
+import os
 import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -41,8 +42,9 @@ def file_stem(value: str, option: str = "name") -> str:
 def output_folder(value: str | Path, option: str = "out") -> Path:
     """``value`` as a folder results can be written to; ValueError if it cannot be one.
 
-    Refused: an empty path, a NUL byte, an existing path that is not a folder, and a path below
-    an existing file.
+    Refused: an empty path, a NUL byte, an existing path that is not a folder, a path below
+    an existing file, and a path whose nearest existing folder (itself or a parent) this
+    process cannot write into.
     """
     text = str(value)
     if not text.strip() or "\0" in text:
@@ -50,10 +52,12 @@ def output_folder(value: str | Path, option: str = "out") -> Path:
     path = Path(text)
     if path.exists() and not path.is_dir():
         raise ValueError(f"{option}={text!r} is invalid: it exists and is not a folder")
-    for parent in path.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise ValueError(f"{option}={text!r} is invalid: {str(parent)!r} is not a folder")
+    for folder in (path, *path.parents):
+        if folder.exists():
+            if not folder.is_dir():
+                raise ValueError(f"{option}={text!r} is invalid: {str(folder)!r} is not a folder")
+            if not os.access(folder, os.W_OK | os.X_OK):
+                raise ValueError(f"{option}={text!r} is invalid: {str(folder)!r} is not writable")
             break
     return path
 

@@ -30,7 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "teleop": ("shared_env.cli.teleop", "drive the robot with the arrow keys; record a session"),
     "train": ("shared_env.cli.train", "train a PPO surrogate operator (stable-baselines3)"),
     "evaluate": ("shared_env.cli.evaluate", "evaluate operators with the filter off and on"),
-    "reproduce": ("shared_env.analysis.reproduction", "reproduce the paper's results"),
+    "reproduce": ("shared_env.cli.reproduce", "reproduce the paper's tables and figures"),
 }
 
 
@@ -80,6 +80,18 @@ def run_command(command: str, argv: Sequence[str]) -> int:
             return int(module.main(list(argv)) or 0)
     except ModuleNotFoundError as error:
         raise _missing(label, error) from None
+    except MissingExtra:
+        raise
+    except SystemExit as stop:
+        # A command ends on a bad value with SystemExit(message): one ``error:`` line, status 2.
+        if not isinstance(stop.code, str):
+            raise
+        print(f"{label}: error: {stop.code}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        # Ctrl-C: one line, and the status a shell gives a process ended by SIGINT.
+        print(f"{label}: interrupted", file=sys.stderr)
+        return 130
 
 
 def _missing(label: str, error: ModuleNotFoundError) -> BaseException:

@@ -37,6 +37,7 @@ from shared_env.analysis.paths import argument_type, output_folder
 from shared_env.cli.common import (
     CommandParser,
     filter_names,
+    integer_at_least,
     operator_names,
     require,
     scenario_names,
@@ -116,11 +117,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--scenarios",
         type=scenario_names,
-        help=f"comma-separated, from {sorted(SCENARIOS)} or scenario files (.toml/.yaml); "
+        help=f"comma-separated, from {sorted(SCENARIOS)} or scenario files (.toml/.yaml/.json); "
         "name:start picks a named start (paper-single:Z2)",
     )
-    parser.add_argument("--seeds", type=int, help="number of seeds (first-seed, first-seed+1, ...)")
-    parser.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
+    parser.add_argument(
+        "--seeds", type=integer_at_least(1), help="number of seeds (first-seed, first-seed+1, ...)"
+    )
+    parser.add_argument(
+        "--first-seed", type=integer_at_least(0), default=0, help="first seed (default 0)"
+    )
     parser.add_argument(
         "--axis",
         action="append",
@@ -145,7 +150,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument("--engine", default="local", choices=("local", "ray"))
     parser.add_argument(
-        "--workers", type=int, default=None, help="processes or Ray CPUs (default: 2 or fewer)"
+        "--workers",
+        type=integer_at_least(1),
+        default=None,
+        help="processes or Ray CPUs (default: 2 or fewer)",
     )
     parser.add_argument("--address", default=None, help="address of a running Ray cluster")
     parser.add_argument(
@@ -191,8 +199,6 @@ def build_sweep(args: argparse.Namespace) -> Sweep:
         variants = dict(parse_variant(text) for text in args.variant)
     seeds = list(preset.seeds)
     if args.seeds is not None:
-        if args.seeds < 1:
-            raise SystemExit(f"--seeds={args.seeds} is invalid: must be >= 1")
         seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     elif args.first_seed:
         seeds = [s + args.first_seed for s in seeds]

@@ -13,7 +13,7 @@ import importlib.util
 import math
 import sys
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import NoReturn
 
@@ -31,6 +31,7 @@ EXTRA_OF_MODULE = {
     "stable_baselines3": "rl",
     "torch": "rl",
     "rl_zoo3": "zoo",
+    "scipy": "reproduce",
 }
 
 
@@ -138,7 +139,7 @@ def scenario_names(value: str) -> str:
 def operator_name(value: str) -> str:
     """argparse type: an operator name of ``agents.OPERATORS``, optionally with arguments
     (``delayed(tau=0.3)``)."""
-    from agents import OPERATORS, parse_operator_spec
+    from agents import OPERATORS, check_operator_spec, parse_operator_spec
 
     try:
         base, _ = parse_operator_spec(value)
@@ -146,6 +147,10 @@ def operator_name(value: str) -> str:
         raise _type_error(str(error)) from None
     if base not in OPERATORS:
         raise _type_error(f"operator {base!r} is unknown: choose from {sorted(OPERATORS)}")
+    try:
+        check_operator_spec(value)
+    except ValueError as error:
+        raise _type_error(str(error)) from None
     return value
 
 
@@ -169,6 +174,23 @@ def operator_names(value: str) -> str:
     for part in split_names(value) or []:
         operator_name(part)
     return value
+
+
+def integer_at_least(minimum: int) -> Callable[[str], int]:
+    """An argparse ``type=`` for an integer >= ``minimum`` (a count, a seed, a number of
+    workers): anything else is one ``error:`` line naming the value."""
+
+    def convert(value: str) -> int:
+        try:
+            number = int(value)
+        except ValueError:
+            raise _type_error(f"{value!r} is invalid: expected an integer >= {minimum}") from None
+        if number < minimum:
+            raise _type_error(f"{value!r} is invalid: expected an integer >= {minimum}")
+        return number
+
+    convert.__name__ = f"integer_at_least_{minimum}"
+    return convert
 
 
 def model_file(value: str) -> str:

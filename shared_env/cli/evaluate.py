@@ -42,7 +42,14 @@ from agents.evaluation import (
 )
 from shared_env.analysis.io import atomic_write_text, write_csv, write_json
 from shared_env.analysis.paths import argument_type, output_folder
-from shared_env.cli.common import CommandParser, model_file, operator_name, require, scenario_name
+from shared_env.cli.common import (
+    CommandParser,
+    integer_at_least,
+    model_file,
+    operator_name,
+    require,
+    scenario_name,
+)
 from shared_env.config import EnvConfig, overrides_from_text
 
 ADVERSARIES = {"ppo-adversary", "ppo-adversary-natural", "worst-case", "persistent-turn"}
@@ -63,8 +70,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help=f"operator names (default: {' '.join(DEFAULT_OPERATORS)}, or none with --model); "
         f"one of {sorted(OPERATORS)}",
     )
-    parser.add_argument("--episodes", type=int, default=200, help="episodes per condition")
-    parser.add_argument("--seed", type=int, default=100_000, help="first episode seed")
+    parser.add_argument(
+        "--episodes", type=integer_at_least(1), default=200, help="episodes per condition"
+    )
+    parser.add_argument(
+        "--seed", type=integer_at_least(0), default=100_000, help="first episode seed"
+    )
     parser.add_argument(
         "--model",
         action="append",
@@ -88,7 +99,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--scenario",
         default="paper-room",
         type=scenario_name,
-        help="evaluation scenario: a name or a scenario file (.toml/.yaml)",
+        help="evaluation scenario: a name or a scenario file (.toml/.yaml/.json)",
     )
     parser.add_argument(
         "--out",

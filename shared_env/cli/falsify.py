@@ -28,7 +28,14 @@ from shared_env.analysis.falsify import (
     falsify,
 )
 from shared_env.analysis.metrics import format_table
-from shared_env.cli.common import CommandParser, filter_name, require, scenario_name
+from shared_env.analysis.paths import argument_type, output_folder
+from shared_env.cli.common import (
+    CommandParser,
+    filter_name,
+    integer_at_least,
+    require,
+    scenario_name,
+)
 from shared_env.config import overrides_from_text
 from shared_env.scenarios import is_scenario_file
 
@@ -60,16 +67,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--scenario",
         default="paper-room",
         type=scenario_name,
-        help=f"one of {sorted(shared_env.list_scenarios())}, or a scenario file (.toml/.yaml)",
+        help=f"one of {sorted(shared_env.list_scenarios())}, or a .toml/.yaml/.json scenario file",
     )
     parser.add_argument("--config", default=None, help="JSON overrides or a .json/.toml/.yaml file")
     parser.add_argument(
         "--budget",
-        type=int,
+        type=integer_at_least(1),
         default=100_000,
         help="candidates evaluated in total (an episode each, none for one without a start)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the search")
+    parser.add_argument("--seed", type=integer_at_least(0), default=0, help="seed of the search")
     parser.add_argument("--method", default="cma", choices=list(METHODS))
     parser.add_argument(
         "--families",
@@ -82,9 +89,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help=f"comma-separated start kinds from {list(START_KINDS)}",
     )
     parser.add_argument("--engine", default="local", choices=["local", "ray"])
-    parser.add_argument("--workers", type=int, default=2, help="Ray tasks per generation")
     parser.add_argument(
-        "--population", type=int, default=None, help="candidates per generation (default: auto)"
+        "--workers", type=integer_at_least(1), default=2, help="Ray tasks per generation"
+    )
+    parser.add_argument(
+        "--population",
+        type=integer_at_least(4),
+        default=None,
+        help="candidates per generation (default: auto)",
     )
     parser.add_argument(
         "--horizon", type=float, default=20.0, help="longest episode in seconds (default 20)"
@@ -102,7 +114,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="end each search once its least clearance is below this (e.g. 0)",
     )
     parser.add_argument(
-        "--out", default=None, help="output folder (default runs/falsify/<filter>-<scenario>)"
+        "--out",
+        type=argument_type(output_folder, "--out"),
+        default=None,
+        help="output folder (default runs/falsify/<filter>-<scenario>)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-figures", action="store_true", help="do not draw the worst case")

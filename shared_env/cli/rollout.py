@@ -38,6 +38,7 @@ from shared_env.analysis.rollout import Trajectory, run_episode
 from shared_env.cli.common import (
     CommandParser,
     filter_name,
+    integer_at_least,
     model_file,
     operator_name,
     require,
@@ -62,7 +63,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--scenario",
         default="paper-room",
         type=scenario_name,
-        help=f"one of {sorted(shared_env.list_scenarios())}, or a scenario file (.toml/.yaml)",
+        help=f"one of {sorted(shared_env.list_scenarios())}, or a .toml/.yaml/.json scenario file",
     )
     parser.add_argument("--start", default=None, help="named start (paper-single: Z1, Z2, Z3)")
     parser.add_argument(
@@ -91,9 +92,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help=f"one of {shared_env.list_filters()}",
     )
     parser.add_argument(
-        "--episodes", type=int, default=10, help="number of episodes (seeds seed..seed+n-1)"
+        "--episodes",
+        type=integer_at_least(1),
+        default=10,
+        help="number of episodes (seeds seed..seed+n-1)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="first seed")
+    parser.add_argument("--seed", type=integer_at_least(0), default=0, help="first seed")
     parser.add_argument(
         "--config",
         default=None,

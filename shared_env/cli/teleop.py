@@ -27,7 +27,7 @@ from pathlib import Path
 import shared_env
 from agents.keyboard import DEFAULT_RATE, TeleopSession
 from shared_env.analysis.paths import argument_type, config_text, output_folder
-from shared_env.cli.common import CommandParser, filter_name, scenario_name
+from shared_env.cli.common import CommandParser, filter_name, integer_at_least, scenario_name
 from shared_env.config import overrides_from_text
 
 
@@ -41,7 +41,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--scenario",
         default="paper-room",
         type=scenario_name,
-        help=f"one of {sorted(shared_env.list_scenarios())}, or a scenario file (.toml/.yaml)",
+        help=f"one of {sorted(shared_env.list_scenarios())}, or a .toml/.yaml/.json scenario file",
     )
     parser.add_argument("--start", default=None, help="named start (paper-single: Z1, Z2, Z3)")
     parser.add_argument(
@@ -50,7 +50,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         type=filter_name,
         help=f"one of {shared_env.list_filters()}",
     )
-    parser.add_argument("--seed", type=int, default=0, help="episode seed (start and target)")
+    parser.add_argument(
+        "--seed", type=integer_at_least(0), default=0, help="episode seed (start and target)"
+    )
     parser.add_argument(
         "--config",
         default=None,
@@ -64,7 +66,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help=f"growth of |u_h| while a key is held, rad/s^2 (default {DEFAULT_RATE})",
     )
     parser.add_argument(
-        "--max-steps", type=int, default=None, help="end the session after this many steps"
+        "--max-steps",
+        type=integer_at_least(1),
+        default=None,
+        help="end the session after this many steps",
     )
     parser.add_argument(
         "--streamlines", action="store_true", help="draw the active obstacle's field lines"

@@ -44,6 +44,7 @@ from typing import Any
 from shared_env.analysis.paths import argument_type, config_text, file_stem, output_folder
 from shared_env.cli.common import (
     CommandParser,
+    integer_at_least,
     model_file,
     operator_name,
     positive_seconds,
@@ -100,7 +101,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--scenario",
         default="paper-room",
         type=scenario_name,
-        help="training scenario: a name or a scenario file (.toml/.yaml)",
+        help="training scenario: a name or a scenario file (.toml/.yaml/.json)",
     )
     parser.add_argument(
         "--mix",
@@ -129,9 +130,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--filter", default="harmonic", help="filter the demonstrations are recorded behind"
     )
-    parser.add_argument("--steps", type=int, default=300_000, help="environment steps in total")
+    parser.add_argument(
+        "--steps", type=integer_at_least(1), default=300_000, help="environment steps in total"
+    )
     parser.add_argument("--num-envs", type=int, default=16, help="parallel envs in the batch")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the envs and of PPO")
+    parser.add_argument(
+        "--seed", type=integer_at_least(0), default=0, help="seed of the envs and of PPO"
+    )
     parser.add_argument(
         "--intervention", type=float, default=0.1, help="intervention penalty (filter-aware)"
     )

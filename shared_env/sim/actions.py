@@ -25,6 +25,13 @@ def _numeric_array(value: Any, name: str) -> np.ndarray:
     """``value`` as a NumPy array of a real numeric dtype; ValueError naming it otherwise."""
     if value is None or isinstance(value, (str, bytes, bytearray, complex, bool)):
         raise ValueError(f"{name}={value!r} is invalid: expected real numbers")
+    if isinstance(value, np.ma.MaskedArray):
+        if np.ma.is_masked(value):
+            masked = np.flatnonzero(np.ma.getmaskarray(value)).tolist()
+            raise ValueError(
+                f"{name} is invalid: a masked array whose entries {masked} are masked (no value)"
+            )
+        value = value.data
     try:
         array = np.asarray(value)
     except (TypeError, ValueError) as error:
@@ -41,11 +48,7 @@ def validate_action(action: Any) -> float:
 
     Accepted: a real scalar or an array of shape (1,), finite.
     """
-    if (
-        isinstance(action, np.ndarray)
-        and action.shape == (1,)
-        and action.dtype.kind in NUMERIC_KINDS
-    ):
+    if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind in NUMERIC_KINDS:
         value = float(action[0])
     else:
         array = _numeric_array(action, "action")

@@ -230,10 +230,8 @@ class KernelState:
             return
         u_h = self.config.U_h * min(1.0, max(-1.0, action))
         K.measure(i, self.arrays)
-        omega, step = self.filters[i](self.robot_state(i), u_h, self.config.dt)
-        omega = float(omega)
-        if not math.isfinite(omega):
-            raise ValueError(f"filter {self.filters[i]!r} returned omega={omega!r}: must be finite")
+        result = self.filters[i](self.robot_state(i), u_h, self.config.dt)
+        omega, step = _filter_result(self.filters[i], result)
         self.write_filter_step(i, step)
         K.advance(i, u_h, omega, self.arrays, False)
 
@@ -530,6 +528,27 @@ class _EnvInfoSource:
         if kind == "row":
             return where(self.out, self.fstate)
         return scalar_output(kind, self.out[where])
+
+
+def _filter_result(safety_filter: Any, result: Any) -> tuple[float, FilterStep]:
+    """A Python filter's ``(omega, FilterStep)``, checked; ValueError naming the filter and
+    what it returned otherwise."""
+    expected = "expected (omega, FilterStep) with a finite omega"
+    try:
+        omega, step = result
+        omega = float(omega)
+    except (TypeError, ValueError):
+        raise ValueError(f"filter {safety_filter!r} returned {result!r}: {expected}") from None
+    if not math.isfinite(omega):
+        raise ValueError(f"filter {safety_filter!r} returned omega={omega!r}: must be finite")
+    if not isinstance(step, FilterStep):
+        raise ValueError(f"filter {safety_filter!r} returned {step!r} as its step: {expected}")
+    if step.zone not in _ZONE_CODES:
+        raise ValueError(
+            f"filter {safety_filter!r} returned zone={step.zone!r}: choose from "
+            f"{sorted(_ZONE_CODES)}"
+        )
+    return omega, step
 
 
 class _InfoSource:
