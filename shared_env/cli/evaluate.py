@@ -254,8 +254,6 @@ def model_operators(paths: list[str], trust: bool, adversary: bool) -> dict[str,
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    if args.episodes < 1:
-        raise SystemExit(f"--episodes={args.episodes} is invalid: must be >= 1")
     default = [] if args.model else DEFAULT_OPERATORS
     names = default if args.operators is None else args.operators
     if args.model or any(name.startswith("ppo-") for name in names):

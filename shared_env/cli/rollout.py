@@ -212,8 +212,6 @@ def model_operator(path: str, trust: bool) -> Any:
 
 
 def run_rollouts(args: argparse.Namespace) -> int:
-    if args.episodes < 1:
-        raise SystemExit(f"--episodes={args.episodes} is invalid: must be >= 1")
     overrides = overrides_from_text(args.config)
     try:
         scenario = shared_env.make_scenario(args.scenario)
