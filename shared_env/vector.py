@@ -37,6 +37,15 @@ def _autoreset_mode(value: AutoresetMode | str) -> AutoresetMode:
     return mode
 
 
+def _is_seed(value: Any) -> bool:
+    """An int >= 0 (a NumPy integer too, not a bool): what gymnasium's seeding takes."""
+    return (
+        isinstance(value, (int, np.integer))
+        and not isinstance(value, (bool, np.bool_))
+        and value >= 0
+    )
+
+
 class SharedControlVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`~shared_env.env.SharedControlEnv` in one kernel call.
 
@@ -151,19 +160,7 @@ class SharedControlVectorEnv(VectorEnv):
                 f"reset options {sorted(options)} are invalid: known options are "
                 "'scenario', 'start', 'target', 'reset_mask'"
             )
-        if seed is None:
-            seeds: list[int | None] = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(self.num_envs)]
-        elif isinstance(seed, (str, bytes)) or not isinstance(seed, (Sequence, np.ndarray)):
-            raise ValueError(
-                f"seed={seed!r} is invalid: expected an int, a sequence of {self.num_envs} "
-                "ints or None, or None"
-            )
-        else:
-            seeds = list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"seed has {len(seeds)} entries: expected {self.num_envs}")
+        seeds = self._seeds(seed)
         for i in np.flatnonzero(mask):
             i = int(i)
             if seeds[i] is not None or not self._seeded[i]:
@@ -177,6 +174,28 @@ class SharedControlVectorEnv(VectorEnv):
         self._started = True
         self.state.reclaim()  # the rows not reset: the state's values, not the caller's array
         return self.state.obs.copy(), self.state.infos()
+
+    def _seeds(self, seed: Any) -> list[int | None]:
+        """One seed (an int >= 0, or None) per env from ``reset``'s ``seed``, every entry checked
+        before any env is reset."""
+        if isinstance(seed, np.ndarray):
+            seed = seed.tolist()
+        if seed is None:
+            return [None] * self.num_envs
+        if _is_seed(seed):
+            return [int(seed) + i for i in range(self.num_envs)]
+        if isinstance(seed, (str, bytes)) or not isinstance(seed, Sequence):
+            raise ValueError(
+                f"seed={seed!r} is invalid: expected an int >= 0, a sequence of "
+                f"{self.num_envs} such ints or None, or None"
+            )
+        seeds = list(seed)
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"seed has {len(seeds)} entries: expected {self.num_envs}")
+        for k, entry in enumerate(seeds):
+            if entry is not None and not _is_seed(entry):
+                raise ValueError(f"seed[{k}]={entry!r} is invalid: expected an int >= 0 or None")
+        return [None if entry is None else int(entry) for entry in seeds]
 
     def step(
         self, actions: Any

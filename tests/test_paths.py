@@ -295,6 +295,32 @@ def test_a_failed_autoreset_leaves_no_uninitialised_rows(monkeypatch):
     assert np.array_equal(state.obs[1], last[1])
 
 
+@pytest.mark.parametrize("python_filter", [False, True])
+def test_a_failed_next_step_reset_is_tried_again_at_the_next_step(python_filter):
+    """NEXT_STEP: the step that should reset env 1 raises (its next episode cannot be drawn);
+    the env keeps its done flag, so once the scenario can be drawn again the next step resets
+    it instead of stepping the ended episode past its step limit. Compiled and Python paths
+    alike."""
+    from shared_env.sim.layout import SP
+
+    config = {"guarantees": "ignore", "max_steps": 2}
+    kwargs = {"filter": HarmonicFilterProxy()} if python_filter else {}
+    vec = SharedControlVectorEnv(3, scenario="random", config=config, **kwargs)
+    state = vec.state
+    vec.reset(seed=0)
+    vec.step(np.zeros((3, 1)))
+    vec.step(np.zeros((3, 1)))  # every episode is truncated here
+    min_target = state.spec[1, SP.MIN_TARGET]
+    state.spec[1, SP.MIN_TARGET] = 1e9  # no target that far away fits in the workspace
+    with pytest.raises(ValueError, match="target"):
+        vec.step(np.zeros((3, 1)))
+    assert state.done[1] == 1
+    state.spec[1, SP.MIN_TARGET] = min_target
+    _, rewards, terminated, truncated, info = vec.step(np.zeros((3, 1)))
+    assert info["t"][1] == 0.0 and rewards[1] == 0.0 and not truncated[1] and not terminated[1]
+    assert state.done[1] == 0
+
+
 class ReturnsThis:
     """A Python filter that returns a fixed value, whatever it is."""
 
@@ -316,15 +342,32 @@ class ReturnsThis:
         ((0.1, 2, 3), "expected (omega, FilterStep)"),
         (("fast", None), "expected (omega, FilterStep) with a finite omega"),
         ((np.nan, None), "returned omega=nan: must be finite"),
-        ("zone", "zone='bogus': choose from ['danger', 'hysteresis', 'safe']"),
+        (("0.5", None), "returned omega='0.5': expected (omega, FilterStep)"),
+        ((True, None), "returned omega=True: expected (omega, FilterStep)"),
+        ({"zone": "bogus"}, "zone='bogus': choose from ['danger', 'hysteresis', 'safe']"),
+        ({"k_s": None}, "k_s=None: must be a real number"),
+        ({"k_s": 7.0}, "k_s=7.0: must lie in [0, 1]"),
+        ({"k_s": float("nan")}, "k_s=nan: must lie in [0, 1]"),
+        ({"active_obstacle": 99}, "active_obstacle=99: must be an obstacle index in [-1, 3)"),
+        ({"active_obstacle": None}, "active_obstacle=None: must be an obstacle index"),
+        ({"adversarial": "x"}, "adversarial='x': must be a bool"),
+        ({"goal_point": (1.0, 2.0, 3.0)}, "goal_point=(1.0, 2.0, 3.0): must be a pair"),
+        ({"goal_point": None}, "goal_point=None: must be a pair"),
     ],
 )
 def test_what_a_python_filter_returns_is_checked_and_named(result, expected):
+    """Every field is checked before anything is written: the env's output row is left as it
+    was."""
     from shared_env import FilterStep
 
-    if result == "zone":
-        result = (0.1, FilterStep(0.1, 0.0, zone="bogus"))
-    env = SharedControlEnv(filter=ReturnsThis(result), config={"guarantees": "ignore"})
+    if isinstance(result, dict):
+        result = (0.1, FilterStep(0.1, 0.0, **{"k_s": 0.625, **result}))
+    env = SharedControlEnv(
+        scenario="paper-room", filter=ReturnsThis(result), config={"guarantees": "ignore"}
+    )
     env.reset(seed=0)
+    state = env.unwrapped.state if hasattr(env, "unwrapped") else env.state
+    before = state.outputs.copy()
     with pytest.raises(ValueError, match=re.escape(expected)):
         env.step(np.zeros(1))
+    assert np.array_equal(state.outputs, before, equal_nan=True)

@@ -132,11 +132,36 @@ def test_vector_env_rejects_bad_arguments(kwargs, expected):
         SharedControlVectorEnv(num_envs=2, config={"guarantees": "ignore"}, **kwargs)
 
 
-@pytest.mark.parametrize("seed", [1.5, "3", object()])
+@pytest.mark.parametrize("seed", [1.5, "3", object(), True, -1])
 def test_vector_reset_rejects_a_seed_that_is_neither_int_nor_sequence(seed):
     vec = SharedControlVectorEnv(num_envs=2, config={"guarantees": "ignore"})
-    with pytest.raises(ValueError, match="seed=.* is invalid: expected an int"):
+    with pytest.raises(ValueError, match="seed=.* is invalid: expected an int >= 0"):
         vec.reset(seed=seed)
+
+
+@pytest.mark.parametrize("bad", [3.0, -5, True, "4"])
+def test_a_bad_seed_entry_is_named_before_any_env_is_reset(bad):
+    vec = SharedControlVectorEnv(num_envs=3, config={"guarantees": "ignore"})
+    vec.reset(seed=0)
+    for _ in range(4):
+        vec.step(np.zeros((3, 1)))
+    with pytest.raises(ValueError, match=r"seed\[2\]=.* is invalid: expected an int >= 0 or None"):
+        vec.reset(seed=[1, 2, bad])
+    assert all(vec.state.time(i) > 0.0 for i in range(3))
+
+
+def test_numpy_seeds_are_seeds():
+    """np.int64 entries, an array of seeds and a 0-d array give what Python ints give."""
+
+    def first_obs(seed):
+        vec = SharedControlVectorEnv(num_envs=3, config={"guarantees": "ignore"})
+        return vec.reset(seed=seed)[0]
+
+    plain = first_obs([4, 5, 6])
+    assert np.array_equal(first_obs([np.int64(4), 5, np.int64(6)]), plain)
+    assert np.array_equal(first_obs(np.array([4, 5, 6])), plain)
+    assert np.array_equal(first_obs(np.array(4)), plain)
+    assert np.array_equal(first_obs(np.int64(4)), plain)
 
 
 def test_vector_env_rejects_bad_actions():

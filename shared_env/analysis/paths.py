@@ -17,6 +17,8 @@ from pathlib import Path
 STEM_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
 #: Longest accepted file stem (most file systems allow 255 bytes per name).
 MAX_STEM_LENGTH = 128
+#: Longest name of one folder of an output path (the limit of most file systems).
+MAX_NAME_BYTES = 255
 
 
 def file_stem(value: str, option: str = "name") -> str:
@@ -42,14 +44,20 @@ def file_stem(value: str, option: str = "name") -> str:
 def output_folder(value: str | Path, option: str = "out") -> Path:
     """``value`` as a folder results can be written to; ValueError if it cannot be one.
 
-    Refused: an empty path, a NUL byte, an existing path that is not a folder, a path below
-    an existing file, and a path whose nearest existing folder (itself or a parent) this
-    process cannot write into.
+    Refused: an empty path, a NUL byte, a name longer than MAX_NAME_BYTES, an existing path that
+    is not a folder, a path below an existing file, and a path whose nearest existing folder
+    (itself or a parent) this process cannot write into (as ``os.access`` tells: root passes
+    it everywhere, a pseudo-filesystem such as /proc still fails when the folder is made).
     """
     text = str(value)
     if not text.strip() or "\0" in text:
         raise ValueError(f"{option}={text!r} is invalid: give a folder path")
     path = Path(text)
+    for part in path.parts:
+        if len(os.fsencode(part)) > MAX_NAME_BYTES:
+            raise ValueError(
+                f"{option}={text!r} is invalid: a name in it is longer than {MAX_NAME_BYTES} bytes"
+            )
     if path.exists() and not path.is_dir():
         raise ValueError(f"{option}={text!r} is invalid: it exists and is not a folder")
     for folder in (path, *path.parents):

@@ -48,7 +48,16 @@ def usage() -> str:
 
 def run_command(command: str, argv: Sequence[str]) -> int:
     """Run ``command`` with ``argv``; a missing optional module ends with one line naming its
-    extra instead of a traceback."""
+    extra instead of a traceback, and Ctrl-C (while the command's modules load, too) with one
+    line and status 130, the status a shell gives a process ended by SIGINT."""
+    try:
+        return _run(command, argv)
+    except KeyboardInterrupt:
+        print(f"{PROG} {command}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _run(command: str, argv: Sequence[str]) -> int:
     module_name = COMMANDS[command][0]
     label = f"{PROG} {command}"
     try:
@@ -88,10 +97,6 @@ def run_command(command: str, argv: Sequence[str]) -> int:
             raise
         print(f"{label}: error: {stop.code}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        # Ctrl-C: one line, and the status a shell gives a process ended by SIGINT.
-        print(f"{label}: interrupted", file=sys.stderr)
-        return 130
 
 
 def _missing(label: str, error: ModuleNotFoundError) -> BaseException:

@@ -112,7 +112,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         default=None,
         help="JSON overrides or a .json/.toml/.yaml file, applied in every condition",
     )
-    parser.add_argument("--threads", type=int, default=1, help="torch threads for PPO policies")
+    parser.add_argument(
+        "--threads", type=integer_at_least(1), default=1, help="torch threads for PPO policies"
+    )
     parser.add_argument(
         "--heldout",
         nargs="+",

@@ -34,7 +34,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--out",
         type=argument_type(output_folder, "--out"),
         default=str(DEFAULT_OUT),
-        help=f"folder of reproduction.md (default {DEFAULT_OUT})",
+        help=f"folder of reproduction.md (default {DEFAULT_OUT}; docs/ for "
+        "scripts/reproduce_paper.py)",
     )
     parser.add_argument("--search", action="store_true", help="search the paper-robot setting")
     parser.add_argument(

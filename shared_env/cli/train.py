@@ -123,7 +123,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="continue from the weights of this PPO model (.zip)",
     )
     parser.add_argument("--sessions", nargs="+", default=None, help="session files (bc)")
-    parser.add_argument("--epochs", type=int, default=200, help="passes over the data (bc)")
+    parser.add_argument(
+        "--epochs", type=integer_at_least(1), default=200, help="passes over the data (bc)"
+    )
     parser.add_argument(
         "--operator", default="goal-seeking", help="scripted operator (demonstrations)"
     )
@@ -133,7 +135,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--steps", type=integer_at_least(1), default=300_000, help="environment steps in total"
     )
-    parser.add_argument("--num-envs", type=int, default=16, help="parallel envs in the batch")
+    parser.add_argument(
+        "--num-envs", type=integer_at_least(1), default=16, help="parallel envs in the batch"
+    )
     parser.add_argument(
         "--seed", type=integer_at_least(0), default=0, help="seed of the envs and of PPO"
     )
@@ -155,7 +159,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument(
         "--episodes",
-        type=int,
+        type=integer_at_least(1),
         default=None,
         help="evaluation episodes per model (--sweep, default 400); sessions to record "
         "(demonstrations, default 12)",
@@ -184,7 +188,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help='JSON PPO keyword overrides, e.g. \'{"n_steps": 512, "policy_kwargs": '
         '{"net_arch": [64, 64]}}\'',
     )
-    parser.add_argument("--threads", type=int, default=None, help="torch threads (default 1)")
+    parser.add_argument(
+        "--threads", type=integer_at_least(1), default=None, help="torch threads (default 1)"
+    )
     parser.add_argument(
         "--tensorboard",
         default=None,
@@ -214,8 +220,6 @@ def record_demos(args: argparse.Namespace, command: str) -> int:
     from shared_env.config import EnvConfig
 
     episodes = 12 if args.episodes is None else args.episodes
-    if episodes < 1:
-        raise SystemExit(f"--episodes={episodes!r} is invalid: must be >= 1")
     overrides = {"guarantees": "ignore", **overrides_from_text(args.config)}
     try:
         config = EnvConfig.from_mapping(overrides)
@@ -302,8 +306,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.sweep:
         from agents.frontier import frontier
 
-        if args.episodes is not None and args.episodes < 1:
-            raise SystemExit(f"--episodes={args.episodes!r} is invalid: must be >= 1")
         result = frontier(
             spec,
             against,

@@ -883,11 +883,13 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
     a call on its own).
 
     ``mode`` AUTORESET_NEXT_STEP: envs whose ``done`` flag is set are reset instead of stepped
-    (their action is ignored, reward 0, not terminated). AUTORESET_SAME_STEP: envs that end
-    within this step have their last observation, outputs and state copied to the ``final_*``
-    arrays and are reset at once. NO_AUTORESET: every env is stepped (the single env, N = 1).
-    On return ``done[i]`` says whether env i ended this step, and ``status[i]`` is the STATUS_*
-    of any reset made. ``r``: the :data:`StepReturns` to fill (empty for none).
+    (their action is ignored, reward 0, not terminated); one whose reset fails keeps its flag,
+    so that the next step tries the reset again instead of stepping the ended episode.
+    AUTORESET_SAME_STEP: envs that end within this step have their last observation, outputs and
+    state copied to the ``final_*`` arrays and are reset at once. NO_AUTORESET: every env is
+    stepped (the single env, N = 1). On return ``done[i]`` says whether env i ended this step,
+    and ``status[i]`` is the STATUS_* of any reset made. ``r``: the :data:`StepReturns` to fill
+    (empty for none).
 
     This is the one compiled copy of a control period (measure, filter, advance): the single env
     steps through it too (N = 1, NO_AUTORESET). The period is inlined into the loop over envs,
@@ -924,7 +926,7 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
                 a.status[i] = STATUS_OK
                 if mode == AUTORESET_NEXT_STEP and a.done[i] != 0:
                     a.status[i] = reset_episode(env, a)
-                    a.done[i] = 0
+                    a.done[i] = 0 if a.status[i] == STATUS_OK else 1  # a failed reset is retried
                 else:
                     u_h = a.params[P.U_H] * min(1.0, max(-1.0, actions[i]))  # clipped action
                     measure(i, a)

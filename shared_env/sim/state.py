@@ -231,7 +231,7 @@ class KernelState:
         u_h = self.config.U_h * min(1.0, max(-1.0, action))
         K.measure(i, self.arrays)
         result = self.filters[i](self.robot_state(i), u_h, self.config.dt)
-        omega, step = _filter_result(self.filters[i], result)
+        omega, step = _filter_result(self.filters[i], result, int(self.istate[i, I.N_OBSTACLES]))
         self.write_filter_step(i, step)
         K.advance(i, u_h, omega, self.arrays, False)
 
@@ -530,24 +530,57 @@ class _EnvInfoSource:
         return scalar_output(kind, self.out[where])
 
 
-def _filter_result(safety_filter: Any, result: Any) -> tuple[float, FilterStep]:
-    """A Python filter's ``(omega, FilterStep)``, checked; ValueError naming the filter and
-    what it returned otherwise."""
+def _is_real(value: Any) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+
+
+def _filter_result(safety_filter: Any, result: Any, n_obstacles: int) -> tuple[float, FilterStep]:
+    """A Python filter's ``(omega, FilterStep)``, every field checked before anything is
+    written (so a bad one leaves the env's rows as they were); ValueError naming the filter,
+    the field and the value otherwise."""
     expected = "expected (omega, FilterStep) with a finite omega"
     try:
         omega, step = result
-        omega = float(omega)
     except (TypeError, ValueError):
         raise ValueError(f"filter {safety_filter!r} returned {result!r}: {expected}") from None
+    if not _is_real(omega):
+        raise ValueError(f"filter {safety_filter!r} returned omega={omega!r}: {expected}")
+    omega = float(omega)
     if not math.isfinite(omega):
         raise ValueError(f"filter {safety_filter!r} returned omega={omega!r}: must be finite")
     if not isinstance(step, FilterStep):
         raise ValueError(f"filter {safety_filter!r} returned {step!r} as its step: {expected}")
-    if step.zone not in _ZONE_CODES:
-        raise ValueError(
-            f"filter {safety_filter!r} returned zone={step.zone!r}: choose from "
-            f"{sorted(_ZONE_CODES)}"
+
+    def bad(field: str, rule: str) -> ValueError:
+        return ValueError(
+            f"filter {safety_filter!r} returned {field}={getattr(step, field)!r}: {rule}"
         )
+
+    for output in FILTER_OUTPUTS:
+        if not output.step_field:
+            continue
+        value = getattr(step, output.info)
+        if output.kind == "zone":
+            if value not in _ZONE_CODES:
+                raise bad(output.info, f"choose from {sorted(_ZONE_CODES)}")
+        elif output.kind == "flag":
+            if not isinstance(value, (bool, np.bool_)) and value not in (0, 1):
+                raise bad(output.info, "must be a bool")
+        elif output.kind == "index":
+            if not isinstance(value, (int, np.integer)) or not -1 <= value < n_obstacles:
+                raise bad(output.info, f"must be an obstacle index in [-1, {n_obstacles})")
+        elif not _is_real(value):
+            raise bad(output.info, "must be a real number")
+    if not 0.0 <= step.k_s <= 1.0:
+        raise bad("k_s", "must lie in [0, 1] (Eq. 2)")
+    try:
+        goal_x, goal_y = step.goal_point
+    except (TypeError, ValueError):
+        goal_x = goal_y = None
+    if not (_is_real(goal_x) and _is_real(goal_y)):
+        raise bad("goal_point", "must be a pair of real numbers (NaN, NaN for none)")
     return omega, step
 
 
