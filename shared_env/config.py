@@ -69,13 +69,13 @@ def _require(condition: bool, name: str, value: Any, rule: str) -> None:
         raise ConfigError(f"{name}={value!r} is invalid: {rule}")
 
 
-def _is_number(value: Any) -> bool:
+def is_real_number(value: Any) -> bool:
     """A real number that is not a bool (True and False are not numbers here)."""
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
 def _finite(name: str, value: float) -> None:
-    _require(_is_number(value) and math.isfinite(value), name, value, "must be a finite number")
+    _require(is_real_number(value) and math.isfinite(value), name, value, "must be a finite number")
 
 
 def _in_range(name: str, value: float, low: float, high: float) -> None:
@@ -129,7 +129,7 @@ class RobotConfig:
         _in_range("robot.heading_noise", self.heading_noise, 0.0, 2 * math.pi)
         _in_range("robot.radius", self.radius, 0.0, MAX_DISTANCE)
         _require(
-            _is_number(self.omega_max)
+            is_real_number(self.omega_max)
             and not math.isnan(self.omega_max)
             and self.omega_max >= MIN_POSITIVE
             and (math.isinf(self.omega_max) or self.omega_max <= MAX_RATE),
@@ -440,8 +440,8 @@ def _coerce(path: str, value: Any) -> Any:
     kind = _field_type(path)
     if kind.startswith("float"):
         value = _decode(value)
-        return float(value) if _is_number(value) else value
-    if kind == "int" and _is_number(value):
+        return float(value) if is_real_number(value) else value
+    if kind == "int" and is_real_number(value):
         if isinstance(value, numbers.Integral):
             return int(value)
         if math.isfinite(value) and float(value).is_integer() and abs(value) <= 2**53:

@@ -15,7 +15,6 @@ positions below.
 from __future__ import annotations
 
 import math
-import numbers
 import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, fields, replace
@@ -24,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from shared_env.config import is_real_number
 from shared_env.sim import layout as L
 from shared_env.sim.layout import SP, I, S
 
@@ -59,13 +59,9 @@ class ScenarioWarning(UserWarning):
     obstacle that lies wholly outside the workspace)."""
 
 
-def _is_number(value: Any) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
-
-
 def _number(name: str, value: Any, low: float, high: float) -> None:
     """ValueError naming ``name`` unless ``value`` is a finite number in [low, high]."""
-    if not _is_number(value) or not math.isfinite(value):
+    if not is_real_number(value) or not math.isfinite(value):
         raise ValueError(f"{name}={value!r} is invalid: must be a finite number")
     if not low <= value <= high:
         raise ValueError(f"{name}={value!r} is invalid: must lie in [{low:g}, {high:g}]")

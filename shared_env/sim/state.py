@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from shared_env.config import EnvConfig
+from shared_env.config import EnvConfig, is_real_number
 from shared_env.filters.base import FilterStep, RobotState, SafetyFilter
 from shared_env.filters.compiled import CompiledFilter
 from shared_env.model.allocation import ZONE_NAMES
@@ -530,12 +530,6 @@ class _EnvInfoSource:
         return scalar_output(kind, self.out[where])
 
 
-def _is_real(value: Any) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
-        value, (bool, np.bool_)
-    )
-
-
 def _filter_result(safety_filter: Any, result: Any, n_obstacles: int) -> tuple[float, FilterStep]:
     """A Python filter's ``(omega, FilterStep)``, every field checked before anything is
     written (so a bad one leaves the env's rows as they were); ValueError naming the filter,
@@ -545,7 +539,7 @@ def _filter_result(safety_filter: Any, result: Any, n_obstacles: int) -> tuple[f
         omega, step = result
     except (TypeError, ValueError):
         raise ValueError(f"filter {safety_filter!r} returned {result!r}: {expected}") from None
-    if not _is_real(omega):
+    if not is_real_number(omega):
         raise ValueError(f"filter {safety_filter!r} returned omega={omega!r}: {expected}")
     omega = float(omega)
     if not math.isfinite(omega):
@@ -571,7 +565,7 @@ def _filter_result(safety_filter: Any, result: Any, n_obstacles: int) -> tuple[f
         elif output.kind == "index":
             if not isinstance(value, (int, np.integer)) or not -1 <= value < n_obstacles:
                 raise bad(output.info, f"must be an obstacle index in [-1, {n_obstacles})")
-        elif not _is_real(value):
+        elif not is_real_number(value):
             raise bad(output.info, "must be a real number")
     if not 0.0 <= step.k_s <= 1.0:
         raise bad("k_s", "must lie in [0, 1] (Eq. 2)")
@@ -579,7 +573,7 @@ def _filter_result(safety_filter: Any, result: Any, n_obstacles: int) -> tuple[f
         goal_x, goal_y = step.goal_point
     except (TypeError, ValueError):
         goal_x = goal_y = None
-    if not (_is_real(goal_x) and _is_real(goal_y)):
+    if not (is_real_number(goal_x) and is_real_number(goal_y)):
         raise bad("goal_point", "must be a pair of real numbers (NaN, NaN for none)")
     return omega, step
 
