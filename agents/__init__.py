@@ -12,7 +12,7 @@ from __future__ import annotations
 import inspect
 import json
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -71,6 +71,7 @@ def _deprecated(old: str, new: str) -> Callable[..., BaseOperator]:
         )
         return _ppo(PPO_MODELS[new])(**kwargs)
 
+    factory.wraps = _ppo(PPO_MODELS[new])  # type: ignore[attr-defined]  # its keywords
     factory.__doc__ = f"Deprecated name of {new!r} (warns)."
     return factory
 
@@ -88,9 +89,19 @@ def shipped_model_sha256(stem: str) -> str:
 
 
 def _ppo(stem: str) -> Callable[..., BaseOperator]:
-    def factory(path: str | Path | None = None, trust: bool = False, **kwargs: Any) -> BaseOperator:
+    # The keywords are written out (not ``**kwargs``) so that check_operator_spec can refuse an
+    # unknown one without importing stable-baselines3; tests/test_operators_batch.py checks that
+    # they are PPOOperator's own.
+    def factory(
+        path: str | Path | None = None,
+        trust: bool = False,
+        deterministic: bool = True,
+        seed: int | None = None,
+        algorithm: str = "PPO",
+    ) -> BaseOperator:
         from agents.sb3 import PPOOperator
 
+        kwargs = {"deterministic": deterministic, "seed": seed, "algorithm": algorithm}
         if path is None:
             return PPOOperator(
                 MODELS_DIR / f"{stem}.zip", sha256=shipped_model_sha256(stem), **kwargs
@@ -204,10 +215,12 @@ def _keywords(factory: Callable[..., Any]) -> set[str] | None:
     return None if inner is None else named | inner
 
 
-def check_operator_spec(spec: str) -> None:
+def check_operator_spec(spec: str, given: Collection[str] = ()) -> None:
     """ValueError unless ``spec`` names a known operator with keyword arguments its factory
-    takes (an inner operator's spec, ``inner=`` or ``approach=``, checked the same way); no
-    operator is built, so this is what a command line checks its ``--operator`` with."""
+    takes and every argument it needs (an inner operator's spec, ``inner=`` or ``approach=``,
+    checked the same way); ``given``: the keywords passed beside the spec
+    (:func:`make_operator`). No operator is built, so this is what a command line checks its
+    ``--operator`` with."""
     base, kwargs = parse_operator_spec(spec)
     if base not in OPERATORS:
         raise ValueError(f"operator={base!r} is invalid: known operators are {sorted(OPERATORS)}")
@@ -221,6 +234,18 @@ def check_operator_spec(spec: str) -> None:
                     f"operator {spec!r} is invalid: {base} takes no argument {key!r} "
                     f"(it takes {shown})"
                 )
+    params = _parameters(OPERATORS[base])
+    for name, param in params.items():
+        needed = param.default is param.empty and param.kind in (
+            param.POSITIONAL_OR_KEYWORD,
+            param.KEYWORD_ONLY,
+        )
+        from_env = name in ("self", "config") or name in ENV_SETTINGS
+        if needed and not from_env and name not in kwargs and name not in given:
+            raise ValueError(
+                f"operator {spec!r} is invalid: {base} needs {name}= "
+                f"(for example {base}({name}=...))"
+            )
     for key in ("inner", "approach"):
         if isinstance(kwargs.get(key), str):
             check_operator_spec(kwargs[key])
@@ -238,23 +263,32 @@ def _call(factory: Callable[..., Any], config: EnvConfig | None, *args: Any, **k
     return factory(*args, **kwargs)
 
 
-def _split_top_level(text: str) -> list[str]:
-    """``text`` split at the commas outside parentheses."""
-    parts, depth, current = [], 0, []
+def _split_top_level(text: str, spec: str) -> list[str]:
+    """``text`` (the argument list of ``spec``) split at the commas outside parentheses and
+    brackets."""
+    parts, depth, brackets, current = [], 0, 0, []
     for char in text:
         if char == "(":
             depth += 1
         elif char == ")":
             depth -= 1
             if depth < 0:
-                raise ValueError(f"operator spec {text!r} is invalid: unbalanced ')'")
-        if char == "," and depth == 0:
+                raise ValueError(f"operator spec {spec!r} is invalid: unbalanced ')'")
+        elif char == "[":
+            brackets += 1
+        elif char == "]":
+            brackets -= 1
+            if brackets < 0:
+                raise ValueError(f"operator spec {spec!r} is invalid: unbalanced ']'")
+        if char == "," and depth == 0 and brackets == 0:
             parts.append("".join(current))
             current = []
         else:
             current.append(char)
     if depth != 0:
-        raise ValueError(f"operator spec {text!r} is invalid: unbalanced '('")
+        raise ValueError(f"operator spec {spec!r} is invalid: unbalanced '('")
+    if brackets != 0:
+        raise ValueError(f"operator spec {spec!r} is invalid: unbalanced '['")
     parts.append("".join(current))
     return [p.strip() for p in parts]
 
@@ -268,14 +302,28 @@ def _spec_value(text: str) -> Any:
     try:
         value = json.loads(text)
     except ValueError:
+        if text.startswith("["):
+            raise ValueError(f"{text!r} is not a list of numbers") from None
         return text
+    if isinstance(value, list):
+        if not _numbers_only(value):
+            raise ValueError(f"{text!r} is not a list of numbers")
+        return value
     return value if isinstance(value, (int, float)) else text
+
+
+def _numbers_only(value: Any) -> bool:
+    """Whether ``value`` is a number, or a (nested) list of numbers."""
+    if isinstance(value, list):
+        return all(_numbers_only(item) for item in value)
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def parse_operator_spec(spec: str) -> tuple[str, dict[str, Any]]:
     """``"name"`` or ``"name(key=value, ...)"`` as (name, keyword arguments).
 
-    Values are numbers, true/false, inf or text; a value may itself be a spec (an inner operator:
+    Values are numbers, true/false, inf, JSON lists of numbers (``"waypoints(points=[[1, 0.5],
+    [2, 1.5]])"``) or text; a value may itself be a spec (an inner operator:
     ``"delayed(inner=worst-case, tau=0.3)"``, ``"noisy(inner=delayed(tau=0.2), eps=0.5)"``).
     """
     text = spec.strip()
@@ -288,14 +336,17 @@ def parse_operator_spec(spec: str) -> tuple[str, dict[str, Any]]:
         raise ValueError(f"operator spec {spec!r} is invalid: it must end with ')'")
     kwargs: dict[str, Any] = {}
     body = rest[:-1].strip()
-    for part in _split_top_level(body) if body else []:
+    for part in _split_top_level(body, spec) if body else []:
         key, sep, value = part.partition("=")
         key, value = key.strip(), value.strip()
         if not sep or not key.isidentifier() or not value:
             raise ValueError(f"operator spec {spec!r} is invalid: {part!r} is not key=value")
         if key in kwargs:
             raise ValueError(f"operator spec {spec!r} is invalid: {key!r} is given twice")
-        kwargs[key] = _spec_value(value)
+        try:
+            kwargs[key] = _spec_value(value)
+        except ValueError as error:
+            raise ValueError(f"operator spec {spec!r} is invalid: {key}={error}") from None
     return name.strip(), kwargs
 
 
@@ -316,7 +367,7 @@ def make_operator(
     if not isinstance(name, str):
         raise ValueError(f"operator={name!r} is invalid: give an operator name")
     base, spec_kwargs = parse_operator_spec(name)
-    check_operator_spec(name)
+    check_operator_spec(name, given=kwargs.keys())
     for key in spec_kwargs.keys() & kwargs.keys():
         raise ValueError(f"operator {name!r}: {key!r} is given in the spec and as a keyword")
     kwargs = {**spec_kwargs, **kwargs}

@@ -61,7 +61,10 @@ class Waypoints(StatefulOperator):
         seed: int | None = None,
     ) -> None:
         super().__init__(seed)
-        array = np.asarray(points, dtype=np.float64)
+        try:
+            array = np.asarray(points, dtype=np.float64)
+        except (TypeError, ValueError):
+            array = np.empty((0, 0))
         if array.ndim != 2 or array.shape[1] != 2 or len(array) == 0:
             raise ValueError(f"points={points!r} is invalid: give a non-empty list of (x, y)")
         if not np.isfinite(array).all():

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-from shared_env.config import ConfigError, EnvConfig, load_config
+from shared_env.config import ConfigError, EnvConfig, ScenarioError, load_config
 from shared_env.env import SharedControlEnv
 from shared_env.filters import FilterStep, RobotState, SafetyFilter, list_filters, make_filter
 from shared_env.model.theory import GuaranteeWarning, check_guarantees
@@ -32,6 +32,7 @@ if ENV_ID not in registry:
 __all__ = [
     "ENV_ID",
     "ConfigError",
+    "ScenarioError",
     "EnvConfig",
     "FilterStep",
     "GuaranteeWarning",

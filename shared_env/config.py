@@ -42,6 +42,12 @@ class ConfigError(ValueError):
     """A configuration key or value is invalid; the message names the field and the value."""
 
 
+class ScenarioError(ConfigError):
+    """A scenario is invalid, or cannot produce an episode (no start, target or obstacle found
+    in the sampling attempts, a start inside an obstacle); the message names the scenario's
+    field, or the scenario and what failed."""
+
+
 #: Physical ranges of the configuration. They are wide (far beyond any robot this models) and
 #: exist so that no value can overflow the kernel's arithmetic, exhaust memory or stall a loop.
 MIN_DT = 1e-4  # s

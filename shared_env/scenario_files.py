@@ -36,13 +36,14 @@ from pathlib import Path
 from typing import Any
 
 from shared_env.analysis.io import atomic_write_text
+from shared_env.config import ScenarioError
 from shared_env.scenarios import SCENARIO_FILE_SUFFIXES as SUFFIXES
 
 
 def _suffix(path: Path) -> str:
     suffix = path.suffix.lower()
     if suffix not in SUFFIXES:
-        raise ValueError(
+        raise ScenarioError(
             f"scenario file {str(path)!r} is invalid: use {', '.join(SUFFIXES)} as its suffix"
         )
     return suffix
@@ -65,7 +66,7 @@ def read_scenario_file(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     suffix = _suffix(path)
     if not path.is_file():
-        raise ValueError(f"scenario file {str(path)!r} is invalid: no such file")
+        raise ScenarioError(f"scenario file {str(path)!r} is invalid: no such file")
     import yaml
 
     try:
@@ -77,9 +78,9 @@ def read_scenario_file(path: str | Path) -> dict[str, Any]:
         else:
             data = yaml.safe_load(text)
     except (OSError, UnicodeDecodeError, ValueError, yaml.YAMLError) as error:
-        raise ValueError(f"scenario file {str(path)!r} is unreadable: {error}") from error
+        raise ScenarioError(f"scenario file {str(path)!r} is unreadable: {error}") from error
     if not isinstance(data, Mapping):
-        raise ValueError(
+        raise ScenarioError(
             f"scenario file {str(path)!r} is invalid: its top level is a "
             f"{type(data).__name__}, expected a table of the scenario's fields"
         )
@@ -103,7 +104,7 @@ def _toml_value(value: Any) -> str:
         return json.dumps(value)
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml_value(item) for item in value) + "]"
-    raise ValueError(f"value {value!r} cannot be written to a scenario file")
+    raise ScenarioError(f"value {value!r} cannot be written to a scenario file")
 
 
 def _toml_key(key: str) -> str:

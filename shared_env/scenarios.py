@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from shared_env.config import is_real_number
+from shared_env.config import ScenarioError, is_real_number
 from shared_env.sim import layout as L
 from shared_env.sim.layout import SP, I, S
 
@@ -62,15 +62,15 @@ class ScenarioWarning(UserWarning):
 def _number(name: str, value: Any, low: float, high: float) -> None:
     """ValueError naming ``name`` unless ``value`` is a finite number in [low, high]."""
     if not is_real_number(value) or not math.isfinite(value):
-        raise ValueError(f"{name}={value!r} is invalid: must be a finite number")
+        raise ScenarioError(f"{name}={value!r} is invalid: must be a finite number")
     if not low <= value <= high:
-        raise ValueError(f"{name}={value!r} is invalid: must lie in [{low:g}, {high:g}]")
+        raise ScenarioError(f"{name}={value!r} is invalid: must lie in [{low:g}, {high:g}]")
 
 
 def _numbers(name: str, value: Any, size: int, low: float, high: float) -> None:
     """ValueError unless ``value`` is a tuple of ``size`` finite numbers in [low, high]."""
     if not isinstance(value, tuple) or len(value) != size:
-        raise ValueError(f"{name}={value!r} is invalid: expected a tuple of {size} numbers")
+        raise ScenarioError(f"{name}={value!r} is invalid: expected a tuple of {size} numbers")
     for item in value:
         _number(name, item, low, high)
 
@@ -93,14 +93,14 @@ class Obstacle:
         for key in ("r_o", "r_d", "r_h"):
             _number(f"{name}.{key}", getattr(self, key), -MAX_RADIUS, MAX_RADIUS)
         if self.r_o < MIN_BAND:
-            raise ValueError(f"{name}.r_o={self.r_o!r} is invalid: must be >= {MIN_BAND:g}")
+            raise ScenarioError(f"{name}.r_o={self.r_o!r} is invalid: must be >= {MIN_BAND:g}")
         if self.r_d < self.r_o + MIN_BAND:
-            raise ValueError(
+            raise ScenarioError(
                 f"{name}.r_d={self.r_d!r} is invalid: must be > r_o={self.r_o!r} "
                 f"(by at least {MIN_BAND:g})"
             )
         if self.r_h < self.r_d + MIN_BAND:
-            raise ValueError(
+            raise ScenarioError(
                 f"{name}.r_h={self.r_h!r} is invalid: must be > r_d={self.r_d!r} "
                 f"(by at least {MIN_BAND:g})"
             )
@@ -170,7 +170,7 @@ class Scenario:
         try:
             self._validate()
         except ValueError as error:
-            raise ValueError(prefix + str(error)) from None
+            raise ScenarioError(prefix + str(error)) from None
         target = self.target
         for j, ob in enumerate(self.obstacles):
             if target is not None and math.dist(target, (ob.x, ob.y)) < ob.r_o:
@@ -192,19 +192,19 @@ class Scenario:
 
     def _validate(self) -> None:
         if not isinstance(self.name, str):
-            raise ValueError(f"name={self.name!r} is invalid: must be a string")
+            raise ScenarioError(f"name={self.name!r} is invalid: must be a string")
         if not isinstance(self.description, str):
-            raise ValueError(f"description={self.description!r} is invalid: must be a string")
+            raise ScenarioError(f"description={self.description!r} is invalid: must be a string")
         if not isinstance(self.obstacles, tuple) or not all(
             isinstance(ob, Obstacle) for ob in self.obstacles
         ):
-            raise ValueError(f"obstacles={self.obstacles!r} is invalid: expected Obstacles")
+            raise ScenarioError(f"obstacles={self.obstacles!r} is invalid: expected Obstacles")
         for j, obstacle in enumerate(self.obstacles):
             obstacle.validate(f"obstacles[{j}]")
         _numbers("bounds", self.bounds, 4, -MAX_COORDINATE, MAX_COORDINATE)
         x_min, x_max, y_min, y_max = self.bounds
         if not (x_min < x_max and y_min < y_max):
-            raise ValueError(
+            raise ScenarioError(
                 f"bounds={self.bounds!r} is invalid: expected x_min < x_max and y_min < y_max"
             )
         if (
@@ -212,14 +212,14 @@ class Scenario:
             or not isinstance(self.random_obstacles, int)
             or not 0 <= self.random_obstacles <= MAX_RANDOM_OBSTACLES
         ):
-            raise ValueError(
+            raise ScenarioError(
                 f"random_obstacles={self.random_obstacles!r} is invalid: must be an integer in "
                 f"[0, {MAX_RANDOM_OBSTACLES}]"
             )
         _numbers("radius_range", self.radius_range, 2, 0.0, MAX_RADIUS)
         low, high = self.radius_range
         if not MIN_BAND <= low <= high:
-            raise ValueError(
+            raise ScenarioError(
                 f"radius_range={self.radius_range!r} is invalid: "
                 f"expected {MIN_BAND:g} <= min <= max"
             )
@@ -227,12 +227,12 @@ class Scenario:
             value = getattr(self, key)
             _number(key, value, 0.0, MAX_RADIUS)
             if value < MIN_BAND:
-                raise ValueError(f"{key}={value!r} is invalid: must be >= {MIN_BAND:g}")
+                raise ScenarioError(f"{key}={value!r} is invalid: must be >= {MIN_BAND:g}")
         for key in ("wall_margin", "min_target_distance", "obstacle_gap"):
             _number(key, getattr(self, key), 0.0, MAX_RADIUS)
         spare = min(x_max - x_min, y_max - y_min) - 2 * self.wall_margin
         if spare <= (2 * high if self.random_obstacles else 0.0):
-            raise ValueError(
+            raise ScenarioError(
                 f"bounds={self.bounds!r} leave no room inside wall_margin={self.wall_margin!r}"
             )
         if self.start is not None:
@@ -240,10 +240,10 @@ class Scenario:
         if self.target is not None:
             self._check_point("target", self.target)
         if not isinstance(self.named_starts, tuple):
-            raise ValueError(f"named_starts={self.named_starts!r} is invalid: expected a tuple")
+            raise ScenarioError(f"named_starts={self.named_starts!r} is invalid: expected a tuple")
         for entry in self.named_starts:
             if not (isinstance(entry, tuple) and len(entry) == 2 and isinstance(entry[0], str)):
-                raise ValueError(
+                raise ScenarioError(
                     f"named_starts entry {entry!r} is invalid: expected (name, (x, y, theta))"
                 )
             self._check_pose(f"named_starts[{entry[0]!r}]", entry[1])
@@ -253,7 +253,9 @@ class Scenario:
         _numbers(name, point, 2, -MAX_COORDINATE, MAX_COORDINATE)
         x_min, x_max, y_min, y_max = self.bounds
         if not (x_min <= point[0] <= x_max and y_min <= point[1] <= y_max):
-            raise ValueError(f"{name}={point!r} is invalid: it lies outside bounds={self.bounds!r}")
+            raise ScenarioError(
+                f"{name}={point!r} is invalid: it lies outside bounds={self.bounds!r}"
+            )
 
     def _check_pose(self, name: str, pose: Any) -> None:
         """ValueError unless ``pose`` is a finite (x, y, theta) with (x, y) in the workspace."""
@@ -276,14 +278,14 @@ class Scenario:
         if isinstance(start, str):
             names = dict(self.named_starts)
             if start not in names:
-                raise ValueError(
+                raise ScenarioError(
                     f"start={start!r} is invalid for scenario {self.name!r}: "
                     f"named starts are {sorted(names)}"
                 )
             return names[start]
         values = _float_tuple(start)
         if values is None or len(values) != 3 or not all(math.isfinite(v) for v in values):
-            raise ValueError(f"start={start!r} is invalid: expected finite (x, y, theta)")
+            raise ScenarioError(f"start={start!r} is invalid: expected finite (x, y, theta)")
         return values  # type: ignore[return-value]
 
     def to_dict(self) -> dict[str, Any]:
@@ -395,18 +397,19 @@ def episode_from_arrays(
 
 
 def raise_for_status(status: int, scenario: Scenario, spec_row: np.ndarray) -> None:
-    """Turn a kernel sampling status into a ValueError that names what failed."""
+    """Turn a kernel sampling status into a :class:`~shared_env.config.ScenarioError` (a
+    ValueError) that names the scenario and what failed."""
     if status == L.STATUS_OK:
         return
     if status == L.STATUS_START_INSIDE:
         start = tuple(float(v) for v in spec_row[SP.START_X : SP.START_THETA + 1])
-        raise ValueError(f"start={start!r} is invalid: it lies inside an obstacle (d < r_o)")
+        raise ScenarioError(f"start={start!r} is invalid: it lies inside an obstacle (d < r_o)")
     what = {
         L.STATUS_NO_START: "no start in the safe set M_s",
         L.STATUS_NO_TARGET: "no target clear of the obstacles' danger sets",
         L.STATUS_NO_OBSTACLE: "no place for a random obstacle clear of start, target and others",
     }[status]
-    raise ValueError(
+    raise ScenarioError(
         f"scenario {scenario.name!r}: found {what} in {L.MAX_ATTEMPTS} attempts; "
         "enlarge the bounds or reduce the obstacles"
     )
@@ -426,7 +429,7 @@ def _float_tuple(value: Any) -> tuple[float, ...] | None:
 def _as_point(value: Any, name: str) -> tuple[float, float]:
     values = _float_tuple(value)
     if values is None or len(values) != 2 or not all(math.isfinite(v) for v in values):
-        raise ValueError(f"{name}={value!r} is invalid: expected finite (x, y)")
+        raise ScenarioError(f"{name}={value!r} is invalid: expected finite (x, y)")
     return values  # type: ignore[return-value]
 
 
@@ -550,7 +553,7 @@ def make_scenario(name: str | Path | Scenario | Mapping[str, Any], **kwargs: Any
     :meth:`Scenario.to_dict` (as ``EnvSpec.to_json`` stores it), or a Scenario as is."""
     if not isinstance(name, str) or is_scenario_file(name):
         if kwargs:
-            raise ValueError("make_scenario: keyword arguments only apply to a scenario name")
+            raise ScenarioError("make_scenario: keyword arguments only apply to a scenario name")
         if isinstance(name, Scenario):
             return name
         if isinstance(name, Mapping):
@@ -558,7 +561,7 @@ def make_scenario(name: str | Path | Scenario | Mapping[str, Any], **kwargs: Any
         if is_scenario_file(name):
             return Scenario.from_file(name)
     if not isinstance(name, str) or name not in SCENARIOS:
-        raise ValueError(
+        raise ScenarioError(
             f"scenario={name!r} is invalid: known scenarios are {sorted(SCENARIOS)}, or give a "
             f"scenario file ({'/'.join(SCENARIO_FILE_SUFFIXES)})"
         )
@@ -573,27 +576,27 @@ def scenario_from_mapping(data: Mapping[str, Any], source: str | None = None) ->
     try:
         return _scenario_from_mapping(data)
     except (TypeError, ValueError) as error:
-        raise ValueError(f"scenario file {source!r}: {error}") from None
+        raise ScenarioError(f"scenario file {source!r}: {error}") from None
 
 
 def _scenario_from_mapping(data: Mapping[str, Any]) -> Scenario:
     if not isinstance(data, Mapping):
-        raise ValueError(f"scenario={data!r} is invalid: expected a mapping of its fields")
+        raise ScenarioError(f"scenario={data!r} is invalid: expected a mapping of its fields")
     known = {f.name for f in fields(Scenario)}
     unknown = sorted(str(key) for key in data if key not in known)
     if unknown:
-        raise ValueError(f"scenario keys {unknown} are invalid: known keys are {sorted(known)}")
+        raise ScenarioError(f"scenario keys {unknown} are invalid: known keys are {sorted(known)}")
     if "name" not in data:
-        raise ValueError("scenario is invalid: it has no 'name'")
+        raise ScenarioError("scenario is invalid: it has no 'name'")
     data = dict(data)
     obstacles = data.get("obstacles", ())
     if not isinstance(obstacles, (list, tuple)):
-        raise ValueError(f"scenario obstacles={obstacles!r} is invalid: expected a list")
+        raise ScenarioError(f"scenario obstacles={obstacles!r} is invalid: expected a list")
     rows = []
     obstacle_keys = {f.name for f in fields(Obstacle)}
     for j, ob in enumerate(obstacles):
         if not isinstance(ob, Mapping) or not set(ob) <= obstacle_keys or not {"x", "y"} <= set(ob):
-            raise ValueError(
+            raise ScenarioError(
                 f"scenario obstacles[{j}]={ob!r} is invalid: expected a mapping of "
                 f"{sorted(obstacle_keys)}"
             )
@@ -605,14 +608,14 @@ def _scenario_from_mapping(data: Mapping[str, Any]) -> Scenario:
             continue
         if key in data:
             if not isinstance(value, (list, tuple)):
-                raise ValueError(f"scenario {key}={value!r} is invalid: expected a list")
+                raise ScenarioError(f"scenario {key}={value!r} is invalid: expected a list")
             data[key] = tuple(value)
     named = data.get("named_starts", ())
     if not isinstance(named, (list, tuple)) or not all(
         isinstance(entry, (list, tuple)) and len(entry) == 2 and isinstance(entry[1], (list, tuple))
         for entry in named
     ):
-        raise ValueError(
+        raise ScenarioError(
             f"scenario named_starts={named!r} is invalid: expected [name, [x, y, theta]] pairs"
         )
     data["named_starts"] = tuple((entry[0], tuple(entry[1])) for entry in named)

@@ -217,6 +217,26 @@ def test_rollout_takes_a_scenario_file(tmp_path, capsys):
     assert written["scenario"]["name"] == "paper-single"
 
 
+def test_a_scenario_whose_episodes_cannot_be_drawn_is_one_error_line(tmp_path, capsys):
+    from shared_env.scenarios import Scenario
+
+    crowded = Scenario(name="crowded", bounds=(0.0, 3.0, 0.0, 3.0), random_obstacles=12)
+    path = crowded.to_file(tmp_path / "crowded.toml")
+    argv = ["rollout", "--scenario", str(path), "--operator", "idle", "--episodes", "1"]
+    assert cli.main([*argv, *SMALL, "--out", str(tmp_path / "out")]) == 2
+    lines = [line for line in capsys.readouterr().err.strip().splitlines() if "note:" not in line]
+    assert len(lines) == 1 and lines[0].startswith("shared-env rollout: error: scenario 'crowded'")
+    assert "attempts" in lines[0]
+
+
+def test_rollout_takes_waypoints_from_the_operator_spec(tmp_path):
+    out = tmp_path / "out"
+    spec = "waypoints(points=[[2.0, 1.5], [3.0, 3.0]], lookahead=0.4)"
+    argv = ["rollout", "--scenario", "paper-single", "--operator", spec, "--episodes", "1"]
+    assert cli.main([*argv, *SMALL, "--out", str(out)]) == 0
+    assert json.loads((out / "config.json").read_text())["operator"] == spec
+
+
 # --- benchmark output folders -------------------------------------------------------------
 
 

@@ -253,6 +253,13 @@ def test_operator_specs_carry_keyword_arguments():
         ("noisy(inner=delayed(tua=0.2), eps=0.5)", "delayed takes no argument 'tua'"),
         ("persistent-turn(approach=crossover(gian=2))", "crossover takes no argument 'gian'"),
         ("worst-case(tau=1)", "worst-case takes no argument 'tau'"),
+        ("ppo-cooperative(bogus=1)", "ppo-cooperative takes no argument 'bogus'"),
+        ("ppo-filter-aware(bogus=1)", "ppo-filter-aware takes no argument 'bogus'"),
+        ("waypoints", r"waypoints needs points="),
+        ("waypoints(points=[[1, 2], [3, true]])", r"points='\[\[1, 2\], \[3, true\]\]' is not a"),
+        ("waypoints(points=[[1, 2]]])", r"unbalanced '\]'"),
+        ("waypoints(points=[[1, 2], [3, 4])", r"unbalanced '\['"),
+        ("waypoints(points=[x])", r"points='\[x\]' is not a list of numbers"),
     ],
 )
 def test_an_argument_an_operator_does_not_take_is_named_before_anything_is_built(spec, expected):
@@ -280,3 +287,41 @@ def test_a_single_env_info_is_read_as_a_batch_of_one():
     vector_info = {"t": np.zeros(4)}
     assert batch_info_of(vector_info, False, 4) is vector_info
     assert batch_info_of(None, True, 1) == {}
+
+
+def test_a_list_of_points_is_a_spec_value():
+    spec = "waypoints(points=[[1, 0.5], [2.5, 1.5]], lookahead=0.2)"
+    assert parse_operator_spec(spec) == (
+        "waypoints",
+        {"points": [[1, 0.5], [2.5, 1.5]], "lookahead": 0.2},
+    )
+    operator = make_operator(spec)
+    assert operator.points.tolist() == [[1.0, 0.5], [2.5, 1.5]] and operator.lookahead == 0.2
+    with pytest.raises(ValueError, match=r"points=\[\[1, 2\], \[3\]\] is invalid"):
+        make_operator("waypoints(points=[[1, 2], [3]])")
+
+
+def test_the_ppo_factories_take_ppo_operators_keywords_and_check_them_without_sb3():
+    import inspect
+    import subprocess
+    import sys
+
+    from agents import OPERATORS, PPO_MODELS
+    from agents.sb3 import PPOOperator
+
+    own = set(inspect.signature(PPOOperator).parameters) - {"sha256"}
+    for name in PPO_MODELS:
+        assert set(inspect.signature(OPERATORS[name]).parameters) == own, name
+    code = (
+        "import sys, agents\n"
+        "try:\n"
+        "    agents.check_operator_spec('ppo-adversary(determinstic=false)')\n"
+        "except ValueError as error:\n"
+        "    print(error)\n"
+        "print('stable_baselines3' in sys.modules)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.splitlines()
+    assert "ppo-adversary takes no argument 'determinstic'" in out[0]
+    assert out[1] == "False"

@@ -13,6 +13,7 @@ import sys
 from collections.abc import Sequence
 
 from shared_env.cli.common import EXTRA_OF_MODULE, MissingExtra, guarantee_notes
+from shared_env.config import ConfigError
 
 PROG = "shared-env"
 
@@ -96,6 +97,13 @@ def _run(command: str, argv: Sequence[str]) -> int:
         if not isinstance(stop.code, str):
             raise
         print(f"{label}: error: {stop.code}", file=sys.stderr)
+        return 2
+    except ConfigError as error:
+        # A configuration or scenario that cannot run, found after parsing (a scenario file
+        # whose episodes cannot be drawn, gains that void the guarantees under
+        # guarantees='raise'): its message names the field and the value. Other errors keep
+        # their traceback.
+        print(f"{label}: error: {error}", file=sys.stderr)
         return 2
 
 
