@@ -12,7 +12,7 @@ from __future__ import annotations
 import inspect
 import json
 import warnings
-from collections.abc import Callable, Collection, Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -98,15 +98,15 @@ def _ppo(stem: str) -> Callable[..., BaseOperator]:
         deterministic: bool = True,
         seed: int | None = None,
         algorithm: str = "PPO",
+        sha256: str | None = None,
     ) -> BaseOperator:
         from agents.sb3 import PPOOperator
 
         kwargs = {"deterministic": deterministic, "seed": seed, "algorithm": algorithm}
         if path is None:
-            return PPOOperator(
-                MODELS_DIR / f"{stem}.zip", sha256=shipped_model_sha256(stem), **kwargs
-            )
-        return PPOOperator(path, trust=trust, **kwargs)
+            digest = shipped_model_sha256(stem) if sha256 is None else sha256
+            return PPOOperator(MODELS_DIR / f"{stem}.zip", sha256=digest, **kwargs)
+        return PPOOperator(path, trust=trust, sha256=sha256, **kwargs)
 
     factory.__doc__ = (
         f"The shipped PPO surrogate {stem!r} (agents/models/{stem}.zip, checked against the "
@@ -215,19 +215,20 @@ def _keywords(factory: Callable[..., Any]) -> set[str] | None:
     return None if inner is None else named | inner
 
 
-def check_operator_spec(spec: str, given: Collection[str] = ()) -> None:
+def check_operator_spec(spec: str, given: Mapping[str, Any] | None = None) -> None:
     """ValueError unless ``spec`` names a known operator with keyword arguments its factory
     takes and every argument it needs (an inner operator's spec, ``inner=`` or ``approach=``,
-    checked the same way); ``given``: the keywords passed beside the spec
-    (:func:`make_operator`). No operator is built, so this is what a command line checks its
-    ``--operator`` with."""
+    checked the same way, with ``inner_kwargs`` or ``approach_kwargs``); ``given``: the
+    keyword arguments passed beside the spec (:func:`make_operator`). No operator is built, so
+    this is what a command line checks its ``--operator`` with."""
+    given = {} if given is None else given
     base, kwargs = parse_operator_spec(spec)
     if base not in OPERATORS:
         raise ValueError(f"operator={base!r} is invalid: known operators are {sorted(OPERATORS)}")
     accepted = _keywords(OPERATORS[base])
     if accepted is not None:
         accepted |= set(ENV_SETTINGS)
-        for key in kwargs:
+        for key in [*kwargs, *given]:
             if key not in accepted:
                 shown = sorted(accepted - {"config", "inner_kwargs", "approach_kwargs"})
                 raise ValueError(
@@ -247,8 +248,19 @@ def check_operator_spec(spec: str, given: Collection[str] = ()) -> None:
                 f"(for example {base}({name}=...))"
             )
     for key in ("inner", "approach"):
-        if isinstance(kwargs.get(key), str):
-            check_operator_spec(kwargs[key])
+        inner = kwargs.get(key, given.get(key))
+        if isinstance(inner, str):
+            inner_given = given.get(f"{key}_kwargs")
+            try:
+                check_operator_spec(
+                    inner, inner_given if isinstance(inner_given, Mapping) else None
+                )
+            except ValueError as error:
+                if isinstance(kwargs.get(key), str):
+                    raise ValueError(
+                        f"operator {spec!r} is invalid: {key}={inner}: {error}"
+                    ) from None
+                raise
 
 
 def _call(factory: Callable[..., Any], config: EnvConfig | None, *args: Any, **kwargs: Any) -> Any:
@@ -301,7 +313,7 @@ def _spec_value(text: str) -> Any:
         return float(lowered)
     try:
         value = json.loads(text)
-    except ValueError:
+    except (ValueError, RecursionError):
         if text.startswith("["):
             raise ValueError(f"{text!r} is not a list of numbers") from None
         return text
@@ -313,10 +325,16 @@ def _spec_value(text: str) -> Any:
 
 
 def _numbers_only(value: Any) -> bool:
-    """Whether ``value`` is a number, or a (nested) list of numbers."""
-    if isinstance(value, list):
-        return all(_numbers_only(item) for item in value)
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
+    """Whether ``value`` is a number, or a (nested) list of numbers (walked without recursion,
+    so that any depth json.loads returns is answered)."""
+    pending = [value]
+    while pending:
+        item = pending.pop()
+        if isinstance(item, list):
+            pending.extend(item)
+        elif not isinstance(item, (int, float)) or isinstance(item, bool):
+            return False
+    return True
 
 
 def parse_operator_spec(spec: str) -> tuple[str, dict[str, Any]]:
@@ -367,7 +385,7 @@ def make_operator(
     if not isinstance(name, str):
         raise ValueError(f"operator={name!r} is invalid: give an operator name")
     base, spec_kwargs = parse_operator_spec(name)
-    check_operator_spec(name, given=kwargs.keys())
+    check_operator_spec(name, given=kwargs)
     for key in spec_kwargs.keys() & kwargs.keys():
         raise ValueError(f"operator {name!r}: {key!r} is given in the spec and as a keyword")
     kwargs = {**spec_kwargs, **kwargs}

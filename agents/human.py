@@ -63,7 +63,7 @@ class Waypoints(StatefulOperator):
         super().__init__(seed)
         try:
             array = np.asarray(points, dtype=np.float64)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             array = np.empty((0, 0))
         if array.ndim != 2 or array.shape[1] != 2 or len(array) == 0:
             raise ValueError(f"points={points!r} is invalid: give a non-empty list of (x, y)")

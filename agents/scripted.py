@@ -57,10 +57,8 @@ class GoalSeeking(StatefulOperator):
         seed: int | None = None,
     ) -> None:
         super().__init__(seed)
-        if gain <= 0 or u_h_max <= 0:
-            raise ValueError(f"gain={gain!r}, u_h_max={u_h_max!r} are invalid: must be > 0")
-        self.gain = gain
-        self.u_h_max = u_h_max
+        self.gain = check_range("gain", gain, 1e-12, math.inf)
+        self.u_h_max = check_range("u_h_max", u_h_max, 1e-12, math.inf)
         self.reaction_delay = check_range("reaction_delay", reaction_delay, 0.0, math.inf)
         self.dt = check_dt(dt)
         self.delay_steps = int(round(self.reaction_delay / self.dt))
@@ -114,9 +112,7 @@ class WorstCaseAdversary(BaseOperator):
 
     def __init__(self, aim_gain: float = 5.0, seed: int | None = None) -> None:
         super().__init__(seed)
-        if aim_gain <= 0:
-            raise ValueError(f"aim_gain={aim_gain!r} is invalid: must be > 0")
-        self.aim_gain = aim_gain
+        self.aim_gain = check_range("aim_gain", aim_gain, 1e-12, math.inf)
 
     def act_batch(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         _, bearing, _ = obstacle_slot(obs, 0)

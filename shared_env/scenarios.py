@@ -14,6 +14,7 @@ positions below.
 
 from __future__ import annotations
 
+import inspect
 import math
 import warnings
 from collections.abc import Callable, Mapping
@@ -550,7 +551,14 @@ def is_scenario_file(name: Any) -> bool:
 def make_scenario(name: str | Path | Scenario | Mapping[str, Any], **kwargs: Any) -> Scenario:
     """A built-in scenario by name (keyword arguments go to its factory), a scenario file
     (``room.toml``, ``room.yaml``, ``room.json``: :meth:`Scenario.from_file`), the mapping of
-    :meth:`Scenario.to_dict` (as ``EnvSpec.to_json`` stores it), or a Scenario as is."""
+    :meth:`Scenario.to_dict` (as ``EnvSpec.to_json`` stores it), or a Scenario as is.
+
+    A name or file may end in ``:start``, one of its named starts (``"paper-single:Z2"``,
+    ``"room.toml:Z1"``; :meth:`Scenario.with_start`)."""
+    if isinstance(name, str) and not is_scenario_file(name) and ":" in name:
+        head, _, start = name.rpartition(":")
+        if is_scenario_file(head) or head in SCENARIOS:
+            return make_scenario(head, **kwargs).with_start(start)
     if not isinstance(name, str) or is_scenario_file(name):
         if kwargs:
             raise ScenarioError("make_scenario: keyword arguments only apply to a scenario name")
@@ -565,7 +573,14 @@ def make_scenario(name: str | Path | Scenario | Mapping[str, Any], **kwargs: Any
             f"scenario={name!r} is invalid: known scenarios are {sorted(SCENARIOS)}, or give a "
             f"scenario file ({'/'.join(SCENARIO_FILE_SUFFIXES)})"
         )
-    return SCENARIOS[name](**kwargs)
+    factory = SCENARIOS[name]
+    taken = inspect.signature(factory).parameters
+    for key in kwargs:
+        if key not in taken:
+            raise ScenarioError(
+                f"scenario {name!r} takes no argument {key!r} (it takes {sorted(taken)})"
+            )
+    return factory(**kwargs)
 
 
 def scenario_from_mapping(data: Mapping[str, Any], source: str | None = None) -> Scenario:

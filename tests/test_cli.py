@@ -229,6 +229,14 @@ def test_a_scenario_whose_episodes_cannot_be_drawn_is_one_error_line(tmp_path, c
     assert "attempts" in lines[0]
 
 
+def test_rollout_takes_a_scenario_with_a_named_start(tmp_path):
+    out = tmp_path / "out"
+    argv = ["rollout", "--scenario", "paper-single:Z2", "--operator", "idle", "--episodes", "1"]
+    assert cli.main([*argv, *SMALL, "--out", str(out)]) == 0
+    rows = (out / "episodes.csv").read_text().splitlines()
+    assert len(rows) == 2
+
+
 def test_rollout_takes_waypoints_from_the_operator_spec(tmp_path):
     out = tmp_path / "out"
     spec = "waypoints(points=[[2.0, 1.5], [3.0, 3.0]], lookahead=0.4)"
@@ -305,6 +313,8 @@ def test_bad_ppo_overrides_are_one_line(ppo, match, capsys):
         (["rollout", "--scenario", "paper-single", "--start", "Z9"], "named starts are"),
         (["falsify", "--families", "spiral"], "'spiral' is not one of"),
         (["benchmark", "--set", "dt=0.1,0.2"], "one value only"),
+        (["benchmark", "--operators", "noisy(eps=2)", "--seeds", "1"], "eps=2"),
+        (["benchmark", "--operators", "waypoints(points=[])", "--seeds", "1"], "points=[]"),
     ],
 )
 def test_a_bad_value_found_after_parsing_is_one_error_line_and_status_2(argv, expected, capsys):

@@ -309,7 +309,7 @@ def test_the_ppo_factories_take_ppo_operators_keywords_and_check_them_without_sb
     from agents import OPERATORS, PPO_MODELS
     from agents.sb3 import PPOOperator
 
-    own = set(inspect.signature(PPOOperator).parameters) - {"sha256"}
+    own = set(inspect.signature(PPOOperator).parameters)
     for name in PPO_MODELS:
         assert set(inspect.signature(OPERATORS[name]).parameters) == own, name
     code = (
@@ -325,3 +325,60 @@ def test_the_ppo_factories_take_ppo_operators_keywords_and_check_them_without_sb
     ).stdout.splitlines()
     assert "ppo-adversary takes no argument 'determinstic'" in out[0]
     assert out[1] == "False"
+
+
+def test_the_checks_of_a_spec_count_the_keywords_passed_beside_it():
+    points = {"points": [[1.0, 2.0]]}
+    assert make_operator("waypoints", **points).points.tolist() == [[1.0, 2.0]]
+    noisy = make_operator("noisy(inner=waypoints, eps=0.2)", inner_kwargs=points)
+    assert noisy.inner.points.tolist() == [[1.0, 2.0]]
+    turn = make_operator("persistent-turn(approach=waypoints)", approach_kwargs=points)
+    assert turn is not None
+    with pytest.raises(ValueError, match="goal-seeking takes no argument 'foo'"):
+        make_operator("goal-seeking", foo=1)
+    with pytest.raises(ValueError, match=r"inner=delayed\(tua=0.2\): .*takes no argument 'tua'"):
+        make_operator("noisy(inner=delayed(tua=0.2), eps=0.5)")
+
+
+@pytest.mark.parametrize(
+    "points",
+    ["[[1" + "0" * 400 + ", 1]]", "[" * 400 + "]" * 400, "[" * 1200 + "]" * 1200],
+)
+def test_extreme_lists_in_a_spec_are_refused_by_name(points):
+    with pytest.raises(ValueError, match="points="):
+        make_operator(f"waypoints(points={points})")
+
+
+def test_a_ppo_surrogate_takes_a_digest_to_check():
+    pytest.importorskip("stable_baselines3")
+    from agents import MODELS_DIR, shipped_model_sha256
+
+    digest = shipped_model_sha256("ppo-cooperative")
+    path = MODELS_DIR / "ppo-cooperative.zip"
+    assert make_operator("ppo-cooperative", path=path, sha256=digest) is not None
+    with pytest.raises(ValueError, match="refused"):
+        make_operator("ppo-cooperative", path=path, sha256="0" * 64)
+    with pytest.raises(ValueError, match="refused"):
+        make_operator("ppo-cooperative", sha256="0" * 64)
+
+
+@pytest.mark.parametrize(
+    ("spec", "field"),
+    [
+        ("goal-seeking(gain=NaN)", "gain=nan"),
+        ("goal-seeking(gain=0)", "gain=0"),
+        ("goal-seeking(u_h_max=Infinity)", "U_h=inf"),
+        ("worst-case(aim_gain=NaN)", "aim_gain=nan"),
+    ],
+)
+def test_a_gain_that_is_not_a_positive_number_is_refused_by_name(spec, field):
+    with pytest.raises(ValueError, match=field):
+        make_operator(spec)
+
+
+def test_a_scenario_argument_its_factory_does_not_take_is_a_scenario_error():
+    import shared_env
+
+    with pytest.raises(shared_env.ScenarioError, match="'paper-room' takes no argument 'foo'"):
+        shared_env.make_scenario("paper-room", foo=1)
+    assert shared_env.make_scenario("random", n_obstacles=2).random_obstacles == 2

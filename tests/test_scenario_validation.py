@@ -99,3 +99,23 @@ def test_reset_overrides_outside_the_workspace_are_rejected():
 def test_scenario_mappings_of_the_wrong_shape_are_value_errors(data, named):
     with pytest.raises(ValueError, match=named):
         scenario_from_mapping(data)
+
+
+def test_a_scenario_name_or_file_takes_a_named_start(tmp_path):
+    import gymnasium as gym
+
+    import shared_env
+    from shared_env.scenarios import make_scenario, paper_single
+
+    z2 = paper_single().with_start("Z2")
+    assert make_scenario("paper-single:Z2") == z2
+    path = paper_single().to_file(tmp_path / "single.toml")
+    assert make_scenario(f"{path}:Z2").start == z2.start
+    env = gym.make(shared_env.ENV_ID, scenario="paper-single:Z2", config={"guarantees": "ignore"})
+    obs, _ = env.reset(seed=0)
+    assert obs[:2].tolist() == pytest.approx(z2.start[:2], abs=1e-6)
+    env.close()
+    with pytest.raises(shared_env.ScenarioError, match="named starts are"):
+        make_scenario("paper-single:Z9")
+    with pytest.raises(shared_env.ScenarioError, match="known scenarios"):
+        make_scenario("moon:Z1")

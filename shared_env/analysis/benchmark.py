@@ -75,7 +75,7 @@ from shared_env.env import SharedControlEnv
 from shared_env.filters import FILTERS, make_filter
 from shared_env.filters.base import RobotState
 from shared_env.model.theory import check_guarantees
-from shared_env.scenarios import SCENARIOS, Episode, Scenario, is_scenario_file, make_scenario
+from shared_env.scenarios import Episode, Scenario, make_scenario
 from shared_env.vector import SharedControlVectorEnv
 
 OperatorFactory = Callable[[str, EnvConfig], Any]
@@ -105,17 +105,8 @@ def _canonical(value: Any) -> Any:
 
 def parse_scenario(spec: str) -> Scenario:
     """A scenario from ``"name"`` or ``"name:start"`` (a named start such as paper-single's Z2);
-    the name may be a scenario file (``room.toml``, ``room.toml:Z1``)."""
-    if is_scenario_file(spec):
-        return Scenario.from_file(spec)
-    head, _, tail = spec.rpartition(":")
-    if is_scenario_file(head):
-        return Scenario.from_file(head).with_start(tail)
-    name, _, start = spec.partition(":")
-    if name not in SCENARIOS:
-        raise ValueError(f"scenario={spec!r} is invalid: known scenarios are {sorted(SCENARIOS)}")
-    scenario = make_scenario(name)
-    return scenario.with_start(start) if start else scenario
+    the name may be a scenario file (``room.toml``, ``room.toml:Z1``): :func:`make_scenario`."""
+    return make_scenario(spec)
 
 
 Overrides = tuple[tuple[str, Any], ...]

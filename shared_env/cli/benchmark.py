@@ -54,6 +54,18 @@ def operator_factory(name: str, config: EnvConfig) -> Any:
     return make_operator(name, config=config)
 
 
+def check_operators(sweep: Sweep) -> None:
+    """Build each cell's operator once before the sweep runs, so that a value an operator
+    refuses (``noisy(eps=2)``) is a ValueError here, naming it, rather than in a worker."""
+    built: set[tuple[str, str]] = set()
+    for cell in sweep.cells():
+        config = cell.config()
+        key = (cell.operator, repr(config))
+        if key not in built:
+            operator_factory(cell.operator, config)
+            built.add(key)
+
+
 def parse_value(text: str) -> Any:
     """A number, inf, true/false or a string."""
     lowered = text.strip().lower()
@@ -231,6 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     require("shared-env benchmark", *needed)
     try:
         sweep = build_sweep(args)
+        check_operators(sweep)
     except ValueError as error:
         raise SystemExit(str(error)) from error
     out = args.out or default_out(sweep, args.preset)
