@@ -321,6 +321,41 @@ def test_a_failed_next_step_reset_is_tried_again_at_the_next_step(python_filter)
     assert state.done[1] == 0
 
 
+@pytest.mark.parametrize("python_filter", [False, True])
+def test_a_failed_same_step_reset_is_tried_again_at_the_next_step(python_filter):
+    """SAME_STEP: env 1's episode ends and its reset fails (its next episode cannot be drawn),
+    so the step raises; the env is marked as waiting for its reset, and once the scenario can
+    be drawn again the next step resets it (reward 0, neither terminated nor truncated, no
+    final_info) instead of stepping the ended episode. Compiled and Python paths alike."""
+    from shared_env.sim.kernel import PENDING_RESET
+    from shared_env.sim.layout import SP
+
+    config = {"guarantees": "ignore", "max_steps": 2}
+    kwargs = {"filter": HarmonicFilterProxy()} if python_filter else {}
+    vec = SharedControlVectorEnv(
+        3, scenario="random", config=config, autoreset_mode="SameStep", **kwargs
+    )
+    state = vec.state
+    vec.reset(seed=0)
+    vec.step(np.zeros((3, 1)))
+    min_target = state.spec[1, SP.MIN_TARGET]
+    state.spec[1, SP.MIN_TARGET] = 1e9  # no target that far away fits in the workspace
+    with pytest.raises(ValueError, match="target"):
+        vec.step(np.zeros((3, 1)))  # every episode is truncated here
+    assert state.done[1] == PENDING_RESET
+    with pytest.raises(ValueError, match="target"):
+        vec.step(np.zeros((3, 1)))  # still cannot be drawn: tried and refused again
+    assert state.done[1] == PENDING_RESET
+    state.spec[1, SP.MIN_TARGET] = min_target
+    obs, rewards, terminated, truncated, info = vec.step(np.zeros((3, 1)))
+    assert info["t"][1] == 0.0 and rewards[1] == 0.0 and not truncated[1] and not terminated[1]
+    assert "final_info" not in info or not info["_final_info"][1]
+    assert state.done[1] == 0
+    assert truncated[0] and truncated[2]  # the others stepped on: their second step since
+    vec.reset(seed=0)
+    assert not state.done.any()
+
+
 class ReturnsThis:
     """A Python filter that returns a fixed value, whatever it is."""
 

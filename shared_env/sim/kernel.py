@@ -142,6 +142,10 @@ AUTORESET_NEXT_STEP = 0
 AUTORESET_SAME_STEP = 1
 NO_AUTORESET = 2
 
+#: ``done[i]`` of an env whose SAME_STEP reset failed: its next step tries the reset again
+#: (any nonzero ``done`` means that in NEXT_STEP mode).
+PENDING_RESET = 2
+
 #: Rows of the distance scratch: to each centre from the true pose and from the measured pose,
 #: and the least distance to it along the step's arc.
 D_TRUE = 0
@@ -886,7 +890,9 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
     (their action is ignored, reward 0, not terminated); one whose reset fails keeps its flag,
     so that the next step tries the reset again instead of stepping the ended episode.
     AUTORESET_SAME_STEP: envs that end within this step have their last observation, outputs and
-    state copied to the ``final_*`` arrays and are reset at once. NO_AUTORESET: every env is
+    state copied to the ``final_*`` arrays and are reset at once; one whose reset fails gets
+    ``done`` = PENDING_RESET, and the next step resets it as NEXT_STEP would, instead of
+    stepping the ended episode. NO_AUTORESET: every env is
     stepped (the single env, N = 1). On return ``done[i]`` says whether env i ended this step,
     and ``status[i]`` is the STATUS_* of any reset made. ``r``: the :data:`StepReturns` to fill
     (empty for none).
@@ -924,9 +930,10 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
                 # keeps its one signature, and write_bearings the signed range [env, env + 1).
                 i = np.uint64(env)
                 a.status[i] = STATUS_OK
-                if mode == AUTORESET_NEXT_STEP and a.done[i] != 0:
+                done = a.done[i]
+                if done != 0 and (mode == AUTORESET_NEXT_STEP or done == PENDING_RESET):
                     a.status[i] = reset_episode(env, a)
-                    a.done[i] = 0 if a.status[i] == STATUS_OK else 1  # a failed reset is retried
+                    a.done[i] = 0 if a.status[i] == STATUS_OK else done  # a failed one is retried
                 else:
                     u_h = a.params[P.U_H] * min(1.0, max(-1.0, actions[i]))  # clipped action
                     measure(i, a)
@@ -940,6 +947,8 @@ def batch_chunks(signal, counters, chunk: int, home: int, actions, mode: int, a,
                         copy_row(a.final_outputs[i], a.outputs[i])
                         copy_row(a.final_fstate[i], a.fstate[i])
                         a.status[i] = reset_episode(env, a)
+                        if a.status[i] != STATUS_OK:
+                            a.done[i] = PENDING_RESET
                 gather_env(i, mode, a, r)
             write_bearings(start, stop, a)
             fetch_add(counters, ranges, stop - start)

@@ -313,8 +313,9 @@ class KernelState:
         same_step = mode == K.AUTORESET_SAME_STEP
         for i in range(self.n_envs):
             self._unwritten = slice(i, None)
-            if not same_step and self.done[i]:
-                self._reset_env(i)
+            done = int(self.done[i])
+            if done and (not same_step or done == K.PENDING_RESET):
+                self._reset_env(i)  # raises if it fails: the flag stays, the reset is retried
                 self.done[i] = 0
                 self._unwritten = slice(i + 1, None)
                 continue
@@ -326,7 +327,9 @@ class KernelState:
                 self.final_obs[i] = self.obs[i]
                 self.final_outputs[i] = self.outputs[i]
                 self.final_fstate[i] = self.fstate[i]
+                self.done[i] = K.PENDING_RESET  # until the reset below succeeds
                 self._reset_env(i)
+                self.done[i] = 1
         self._unwritten = slice(0, 0)
         if wanted.rewards.shape[0]:
             self.call(K.gather_returns, mode, self.arrays, wanted)
