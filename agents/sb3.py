@@ -520,7 +520,9 @@ def library_versions() -> dict[str, str]:
 
 def save_sb3_model(model: Any, out: Path, name: str) -> tuple[Path, str]:
     """Save ``model`` as ``<out>/<name>.zip`` atomically (through a hidden partial file, so an
-    interruption never leaves a half-written model); the path and the file's SHA-256."""
+    interruption never leaves a half-written model); the path and the file's SHA-256. The record
+    ``<out>/<name>.json`` of the model it replaces is removed just before, so that a model never
+    sits beside another model's record (the caller writes the new record next)."""
     import os
 
     out.mkdir(parents=True, exist_ok=True)
@@ -528,6 +530,7 @@ def save_sb3_model(model: Any, out: Path, name: str) -> tuple[Path, str]:
     partial = out / f".{name}.partial.zip"
     try:
         model.save(str(partial))
+        (out / f"{name}.json").unlink(missing_ok=True)
         os.replace(partial, model_path)
     finally:
         partial.unlink(missing_ok=True)

@@ -118,3 +118,29 @@ def test_the_command_writes_the_column(tmp_path, capsys):
     assert "falsified_worst_clearance" in capsys.readouterr().out
     summary = pd.read_csv(tmp_path / "summary.csv")
     assert summary["falsified_worst_clearance"].notna().all()
+
+
+def test_a_search_is_run_again_when_its_scenario_file_changes(tmp_path):
+    """The reuse of a finished search compares the scenarios' definitions: after the file's
+    obstacle moves, the same command searches again instead of pairing the new cells with the
+    old obstacle's worst case."""
+    from shared_env.analysis.benchmark_falsification import falsify_sweep
+    from shared_env.scenarios import Obstacle, Scenario
+
+    path = tmp_path / "room.toml"
+    Scenario(name="room", obstacles=(Obstacle(5.0, 5.0),), start=(1.0, 5.0, 0.0)).to_file(path)
+    sweep = Sweep.build(
+        filters=["none"], operators=["idle"], scenarios=[str(path)], seeds=[0], name="room"
+    )
+    first = falsify_sweep(sweep, tmp_path / "out", TINY_BUDGET, progress=False)
+    record_path = tmp_path / "out" / "falsification" / "falsification.json"
+    record = json.loads(record_path.read_text())
+    assert record["scenario_definitions"][str(path)]["obstacles"][0]["x"] == 5.0
+    assert record["shared_env_version"] == shared_env.__version__
+    assert falsify_sweep(sweep, tmp_path / "out", TINY_BUDGET, progress=False) == first
+    stamp = record_path.stat().st_mtime_ns
+    Scenario(name="room", obstacles=(Obstacle(6.0, 5.0),), start=(1.0, 5.0, 0.0)).to_file(path)
+    falsify_sweep(sweep, tmp_path / "out", TINY_BUDGET, progress=False)
+    record = json.loads(record_path.read_text())
+    assert record_path.stat().st_mtime_ns != stamp
+    assert record["scenario_definitions"][str(path)]["obstacles"][0]["x"] == 6.0

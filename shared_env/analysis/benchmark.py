@@ -60,7 +60,7 @@ from typing import Any
 
 import numpy as np
 
-from shared_env.analysis.io import atomic_write_bytes, write_json
+from shared_env.analysis.io import atomic_write_bytes, remove_outputs, write_json
 from shared_env.analysis.metrics import (
     CELL_COLUMNS,
     METRICS,
@@ -769,6 +769,10 @@ def resolved_configuration(sweep: Sweep) -> dict[str, Any]:
     return _canonical({"sweep": sweep.to_dict(), "shared_env_version": __version__, "cells": cells})
 
 
+#: The files of :func:`run_sweep`'s report (glob patterns; the cell files are kept apart).
+REPORT_OUTPUTS = ("episodes.parquet", "episodes.csv", "summary.*", "tradeoff.*")
+
+
 def run_sweep(
     sweep: Sweep,
     out: str | Path,
@@ -813,7 +817,13 @@ def run_sweep(
     out = Path(out)
     cells_dir = out / "cells"
     cells_dir.mkdir(parents=True, exist_ok=True)
-    files = {"config": write_json(out / "config.json", resolved_configuration(sweep))}
+    # The merged tables and the report are of the last finished sweep: an earlier sweep's go
+    # before this one's configuration is written (the cell files, keyed by content, stay).
+    remove_outputs(out, REPORT_OUTPUTS)
+    configuration = resolved_configuration(sweep)
+    if falsify_budget is not None:
+        configuration["falsify"] = {"budget": falsify_budget, "seed": falsify_seed}
+    files = {"config": write_json(out / "config.json", configuration)}
 
     cells = sweep.cells()
     finished: dict[str, list[dict[str, Any]]] = {}

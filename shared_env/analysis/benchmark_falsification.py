@@ -20,6 +20,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import shared_env
 from shared_env.analysis.metrics import VARIANT_COLUMN
 
 #: Columns the falsification adds to the summary.
@@ -54,11 +55,13 @@ def falsify_sweep(
 ) -> list[dict[str, Any]]:
     """Falsify every (filter, scenario, configuration) of ``sweep`` into ``out/falsification``.
 
-    A finished search at the same budget, seed, filters, scenarios and configurations
+    A finished search at the same budget, seed, filters, scenarios (their definitions too: an
+    edited scenario file is searched again), configurations and package version
     (``falsification.json``) is reused when ``resume`` is True. Returns the grid's rows with the
     counterexample path made relative to ``out``.
     """
     from shared_env.analysis.falsify import falsify_grid
+    from shared_env.analysis.falsify.grid import scenario_definitions
 
     if not isinstance(budget, int) or isinstance(budget, bool) or budget < 1:
         raise ValueError(f"budget={budget!r} is invalid: must be an integer >= 1")
@@ -72,6 +75,9 @@ def falsify_sweep(
             record.get("budget") == budget
             and record.get("seed") == seed
             and record.get("configs") == json.loads(json.dumps(configs))
+            and record.get("scenario_definitions")
+            == json.loads(json.dumps(scenario_definitions(sweep.scenarios), default=str))
+            and record.get("shared_env_version") == shared_env.__version__
             and {(r["filter"], r["scenario"], r["config"]) for r in record.get("rows", [])}
             == {(f, s, c) for f in sweep.filters for s in sweep.scenarios for c in configs}
         )

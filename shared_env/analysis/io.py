@@ -1,13 +1,22 @@
-"""Result files a person can open, written atomically (never half-written after an interrupt)."""
+"""Result files a person can open, written atomically (never half-written after an interrupt).
+
+A command that writes several files into one folder also keeps them from two runs apart:
+:func:`remove_outputs` deletes what an earlier run of it left there before the run writes its
+configuration, and :func:`deferred_interrupts` holds Ctrl-C and SIGTERM while a set of files
+that belong together (a model and its record, a table and its settings) is written.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import os
+import signal
 import tempfile
-from collections.abc import Iterable, Mapping
+import threading
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -52,3 +61,43 @@ def write_csv(path: str | Path, rows: Iterable[Mapping[str, Any]]) -> Path:
         writer.writeheader()
         writer.writerows(rows)
     return atomic_write_text(path, buffer.getvalue())
+
+
+def remove_outputs(folder: str | Path, patterns: Iterable[str]) -> list[Path]:
+    """Delete the files of ``folder`` that match ``patterns`` (glob patterns of what a command
+    writes there, such as ``"episode0_*"``), and the hidden temporary files their atomic writes
+    leave when a process is killed (``.name.*``); folders and other files are left alone.
+    Returns what was deleted."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    removed: list[Path] = []
+    for pattern in patterns:
+        for path in [*folder.glob(pattern), *folder.glob(f".{pattern}.*")]:
+            if path.is_file() or path.is_symlink():
+                path.unlink(missing_ok=True)
+                removed.append(path)
+    return removed
+
+
+@contextlib.contextmanager
+def deferred_interrupts() -> Iterator[None]:
+    """Hold SIGINT (Ctrl-C) and SIGTERM until the block has run, then act on them as usual, so
+    that files written together in the block are all written or none (SIGKILL cannot be held).
+    Outside the main thread, where Python cannot set signal handlers, the block runs as is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[int] = []
+
+    def hold(signum: int, frame: Any) -> None:
+        received.append(signum)
+
+    previous = {sig: signal.signal(sig, hold) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        for sig in dict.fromkeys(received):
+            signal.raise_signal(sig)

@@ -39,6 +39,7 @@ from shared_env.cli.common import (
     filter_names,
     integer_at_least,
     operator_names,
+    out_folder,
     require,
     scenario_names,
     split_names,
@@ -246,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
         check_operators(sweep)
     except ValueError as error:
         raise SystemExit(str(error)) from error
-    out = args.out or default_out(sweep, args.preset)
+    out = str(out_folder(args.out, default_out(sweep, args.preset)))
     if args.falsify is not None and args.falsify < 1:
         raise SystemExit(f"--falsify={args.falsify} is invalid: give a budget >= 1 (episodes)")
     if args.falsify_seed < 0:

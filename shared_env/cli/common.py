@@ -218,3 +218,17 @@ class CommandParser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (--help lists the options)\n")
+
+
+def out_folder(given: str | Path | None, default: str | Path) -> Path:
+    """The ``--out`` of a command: the one given (argparse has checked it), or ``default``,
+    checked here as argparse checks a given one; a default that cannot be written (a read-only
+    working folder) ends the command with one line naming it."""
+    if given is not None:
+        return Path(given)
+    from shared_env.analysis.paths import output_folder
+
+    try:
+        return output_folder(default, "--out")
+    except ValueError as error:
+        raise SystemExit(f"{error} (the default; choose a folder with --out)") from None

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from pathlib import Path
 
@@ -40,7 +41,13 @@ from agents.evaluation import (
     markdown_table,
     training_scenarios,
 )
-from shared_env.analysis.io import atomic_write_text, write_csv, write_json
+from shared_env.analysis.io import (
+    atomic_write_text,
+    deferred_interrupts,
+    remove_outputs,
+    write_csv,
+    write_json,
+)
 from shared_env.analysis.paths import argument_type, output_folder
 from shared_env.cli.common import (
     CommandParser,
@@ -154,7 +161,7 @@ def settings(args: argparse.Namespace, overrides: dict, argv: list[str] | None) 
         "heldout": args.heldout,
         "sessions": args.sessions,
         "config": overrides,
-        "command": " ".join(
+        "command": shlex.join(
             ["shared-env", "evaluate", *(argv if argv is not None else sys.argv[1:])]
         ),
         "shared_env_version": shared_env.__version__,
@@ -174,15 +181,17 @@ def heldout(args: argparse.Namespace, operators: dict, overrides: dict, argv: li
     table = markdown_table(rows, HELDOUT_COLUMNS)
     print(table)
     out = Path(args.out)
-    write_csv(out / "heldout.csv", rows)
-    atomic_write_text(
-        out / "heldout.md",
-        f"# Held-out evaluation\n\n{args.episodes} seeded episodes per row (seeds {args.seed}.."
-        f"{args.seed + args.episodes - 1}). held out: `scenario` = the model never trained on "
-        "that scenario, `seeds` = trained on the scenario but not on these seeds, `-` = no "
-        f"training record (scripted operators). {TABLE_NOTE}\n\n" + table,
-    )
-    write_json(out / "heldout.json", settings(args, overrides, argv))
+    with deferred_interrupts():  # the three files are written together, or not at all
+        remove_outputs(out, ("heldout.*",))
+        write_csv(out / "heldout.csv", rows)
+        atomic_write_text(
+            out / "heldout.md",
+            f"# Held-out evaluation\n\n{args.episodes} seeded episodes per row (seeds "
+            f"{args.seed}..{args.seed + args.episodes - 1}). held out: `scenario` = the model "
+            "never trained on that scenario, `seeds` = trained on the scenario but not on these "
+            f"seeds, `-` = no training record (scripted operators). {TABLE_NOTE}\n\n" + table,
+        )
+        write_json(out / "heldout.json", settings(args, overrides, argv))
     print(f"wrote {out / 'heldout.csv'}, {out / 'heldout.md'} and {out / 'heldout.json'}")
     return 0
 
@@ -222,18 +231,21 @@ def likeness(args: argparse.Namespace, operators: dict, overrides: dict, argv: l
     text = markdown_table(table, columns)
     print(text)
     out = Path(args.out)
-    write_csv(out / "likeness.csv", [{c: row[c] for c in TABLE_COLUMNS} for row in table])
-    atomic_write_text(
-        out / "likeness.md",
-        f"# Human-likeness of the operators' inputs\n\n{args.episodes} seeded episodes per "
-        f"operator on {args.scenario} behind the harmonic filter (seeds {args.seed}..), and the "
-        "recorded sessions. bandwidth_hz: frequency below which 90% of the power of u_h lies "
-        "(episode median); jerk_rms: RMS of d^2 u_h/dt^2 (rad/s^3); latency_s: median time from "
-        "entering M_h to the first change of u_h by more than 0.05 rad/s (no_reaction: share of "
-        "entries with none); time_to_target: successful episodes' duration (s).\n\n" + text,
-    )
-    likeness_figure(table, out / "likeness.png")
-    write_json(out / "likeness.json", settings(args, overrides, argv))
+    with deferred_interrupts():  # the four files are written together, or not at all
+        remove_outputs(out, ("likeness.*",))
+        write_csv(out / "likeness.csv", [{c: row[c] for c in TABLE_COLUMNS} for row in table])
+        atomic_write_text(
+            out / "likeness.md",
+            f"# Human-likeness of the operators' inputs\n\n{args.episodes} seeded episodes per "
+            f"operator on {args.scenario} behind the harmonic filter (seeds {args.seed}..), and "
+            "the recorded sessions. bandwidth_hz: frequency below which 90% of the power of u_h "
+            "lies (episode median); jerk_rms: RMS of d^2 u_h/dt^2 (rad/s^3); latency_s: median "
+            "time from entering M_h to the first change of u_h by more than 0.05 rad/s "
+            "(no_reaction: share of entries with none); time_to_target: successful episodes' "
+            "duration (s).\n\n" + text,
+        )
+        likeness_figure(table, out / "likeness.png")
+        write_json(out / "likeness.json", settings(args, overrides, argv))
     print(f"wrote {out / 'likeness.csv'}, {out / 'likeness.md'} and {out / 'likeness.png'}")
     return 0
 
@@ -281,13 +293,15 @@ def main(argv: list[str] | None = None) -> int:
     table = markdown_table(rows)
     print(table)
     out = Path(args.out)
-    write_csv(out / "evaluation.csv", rows)
-    atomic_write_text(
-        out / "evaluation.md",
-        f"# Operator evaluation on {args.scenario}\n\n{args.episodes} seeded episodes per row "
-        f"(seeds {args.seed}..{args.seed + args.episodes - 1}). {TABLE_NOTE}\n\n" + table,
-    )
-    write_json(out / "evaluation.json", settings(args, overrides, argv))
+    with deferred_interrupts():  # the three files are written together, or not at all
+        remove_outputs(out, ("evaluation.*",))
+        write_csv(out / "evaluation.csv", rows)
+        atomic_write_text(
+            out / "evaluation.md",
+            f"# Operator evaluation on {args.scenario}\n\n{args.episodes} seeded episodes per "
+            f"row (seeds {args.seed}..{args.seed + args.episodes - 1}). {TABLE_NOTE}\n\n" + table,
+        )
+        write_json(out / "evaluation.json", settings(args, overrides, argv))
     print(f"wrote {out / 'evaluation.csv'}, {out / 'evaluation.md'} and {out / 'evaluation.json'}")
     return 0
 

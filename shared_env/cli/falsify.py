@@ -33,6 +33,7 @@ from shared_env.cli.common import (
     CommandParser,
     filter_name,
     integer_at_least,
+    out_folder,
     require,
     scenario_name,
 )
@@ -156,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
         require("shared-env falsify --method cma", "cma")
     overrides = overrides_from_text(args.config)
     label = Path(args.scenario).stem if is_scenario_file(args.scenario) else args.scenario
-    out = Path(args.out) if args.out else Path("runs/falsify") / f"{args.filter}-{label}"
+    out = out_folder(args.out, Path("runs/falsify") / f"{args.filter}-{label}")
     try:
         result = falsify(
             filter=args.filter,

@@ -31,7 +31,7 @@ import gymnasium as gym
 
 import shared_env
 from agents import OPERATORS, make_operator
-from shared_env.analysis.io import write_csv, write_json
+from shared_env.analysis.io import remove_outputs, write_csv, write_json
 from shared_env.analysis.metrics import CORE_METRICS, episode_summary, format_table
 from shared_env.analysis.paths import argument_type, config_text, input_file, output_folder
 from shared_env.analysis.rollout import Trajectory, run_episode
@@ -41,6 +41,7 @@ from shared_env.cli.common import (
     integer_at_least,
     model_file,
     operator_name,
+    out_folder,
     require,
     scenario_name,
 )
@@ -211,6 +212,10 @@ def model_operator(path: str, trust: bool) -> Any:
         raise SystemExit(f"--model={path!r}: {error}") from error
 
 
+#: What a rollout writes into its folder (an earlier rollout's are removed when one starts).
+ROLLOUT_OUTPUTS = ("config.json", "episodes.csv", "episode0.*", "episode0_*")
+
+
 def run_rollouts(args: argparse.Namespace) -> int:
     overrides = overrides_from_text(args.config)
     try:
@@ -219,7 +224,7 @@ def run_rollouts(args: argparse.Namespace) -> int:
             scenario = scenario.with_start(args.start)
     except ValueError as error:
         raise SystemExit(str(error)) from error
-    out = Path(args.out or DEFAULT_OUT)
+    out = out_folder(args.out, DEFAULT_OUT)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", shared_env.GuaranteeWarning)
         env = gym.make(
@@ -239,34 +244,43 @@ def run_rollouts(args: argparse.Namespace) -> int:
             operator = make_operator(args.operator, config=base.config)
         except ValueError as error:
             raise SystemExit(str(error)) from error
+    # The folder holds this run alone: what an earlier rollout wrote there goes first, and the
+    # configuration is written before any result.
+    remove_outputs(out, ROLLOUT_OUTPUTS)
+    config_path = write_json(
+        out / "config.json",
+        {
+            "scenario": scenario.to_dict(),
+            "filter": args.filter,
+            "operator": args.operator if args.model is None else None,
+            "model": args.model,
+            "episodes": args.episodes,
+            "seed": args.seed,
+            "config": base.config.to_dict(),
+            "shared_env_version": shared_env.__version__,
+        },
+    )
     env = wrap_for_video(env, args, out)
     rows = []
     written: list[Path] = []
-    for k in range(args.episodes):
-        seed = args.seed + k
-        trajectory = run_episode(env, operator, seed=seed)
-        rows.append({"episode": k, "seed": seed, **episode_summary(trajectory, base.config.dt)})
-        if k == 0 and not args.no_figures:
-            written += write_first_episode_figures(trajectory, env, out)
+    try:
+        for k in range(args.episodes):
+            seed = args.seed + k
+            trajectory = run_episode(env, operator, seed=seed)
+            summary = episode_summary(trajectory, base.config.dt)
+            rows.append({"episode": k, "seed": seed, **summary})
+            if k == 0 and not args.no_figures:
+                written += write_first_episode_figures(trajectory, env, out)
+    except BaseException:
+        abort = getattr(env, "abort", None)  # RecordEpisodeVideo: drop an unfinished video
+        if abort is not None:
+            abort()
+        raise
     env.close()
     written += getattr(env, "paths", [])
     print(format_table(rows, ["episode", "seed", *CORE_METRICS]))
     written.append(write_csv(out / "episodes.csv", rows))
-    written.append(
-        write_json(
-            out / "config.json",
-            {
-                "scenario": scenario.to_dict(),
-                "filter": args.filter,
-                "operator": args.operator if args.model is None else None,
-                "model": args.model,
-                "episodes": args.episodes,
-                "seed": args.seed,
-                "config": base.config.to_dict(),
-                "shared_env_version": shared_env.__version__,
-            },
-        )
-    )
+    written.append(config_path)
     report(written)
     return 0
 
@@ -281,7 +295,7 @@ def run_replay(args: argparse.Namespace) -> int:
         session = Session.load(path)
     except ValueError as error:
         raise SystemExit(f"--replay={args.replay!r} is invalid: {error}") from error
-    out = Path(args.out or DEFAULT_REPLAY_OUT)
+    out = out_folder(args.out, DEFAULT_REPLAY_OUT)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", shared_env.GuaranteeWarning)
         env: Any = session.make_env(render_mode=render_mode_for(args))

@@ -193,6 +193,15 @@ class RecordEpisodeVideo(gym.Wrapper):
                 self._finish()
         return obs, reward, terminated, truncated, info
 
+    def abort(self) -> None:
+        """Drop the video being recorded, if any (after an interruption), and close the env."""
+        try:
+            if self._writer is not None:
+                self._writer.abort()
+                self._writer = None
+        finally:
+            super().close()
+
     def close(self) -> None:
         try:
             self._finish()

@@ -7,6 +7,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import shared_env
 from shared_env.analysis.falsify.search import falsify
 from shared_env.analysis.io import write_csv, write_json
 
@@ -90,7 +91,17 @@ def falsify_grid(
             "method": method,
             "configs": {label: dict(overrides) for label, overrides in configs.items()},
             "options": options,
+            "scenario_definitions": scenario_definitions(scenarios),
+            "shared_env_version": shared_env.__version__,
             "rows": rows,
         },
     )
     return rows
+
+
+def scenario_definitions(scenarios: Sequence[str]) -> dict[str, Any]:
+    """Each scenario (a name, a file, ``name:START``) as the mapping of its definition, so that a
+    record of a search names what it searched even after a scenario file is edited."""
+    from shared_env.scenarios import make_scenario
+
+    return {name: make_scenario(name).to_dict() for name in scenarios}

@@ -12,13 +12,16 @@ from typing import Any
 import shared_env
 from shared_env.analysis.falsify.families import FamilyOperator
 from shared_env.analysis.falsify.space import Candidate, SearchSpace
-from shared_env.analysis.io import write_json
+from shared_env.analysis.io import deferred_interrupts, remove_outputs, write_json
 from shared_env.analysis.rollout import Trajectory, run_episode
 from shared_env.config import EnvConfig
 from shared_env.env import SharedControlEnv
 from shared_env.filters import FILTERS
 from shared_env.model.theory import GuaranteeWarning
 from shared_env.scenarios import Scenario
+
+#: What :meth:`FalsificationResult.write` puts into its folder (glob patterns).
+FALSIFY_OUTPUTS = ("worst_case.*", "worst_case_*", "falsification.json")
 
 #: Outcomes recorded with every step of the worst case (compared by the replay).
 OUTCOME_KEYS = ("collision", "success", "out_of_bounds")
@@ -165,11 +168,18 @@ class FalsificationResult:
 
         Files: ``worst_case.json`` (+ ``.csv``), a session that ``scripts/rollout.py --replay``
         plays (only for a built-in filter name), ``worst_case_*.png/.svg`` (its figures, with
-        the ``figures`` extra) and ``falsification.json`` (the search).
+        the ``figures`` extra) and ``falsification.json`` (the search). What an earlier search
+        wrote into ``out`` is removed first, and Ctrl-C waits until the files are written, so
+        that the folder never holds files of two searches.
         """
+        out = Path(out)
+        with deferred_interrupts():  # the files are written together, or not at all
+            remove_outputs(out, FALSIFY_OUTPUTS)
+            return self._write(out, figures)
+
+    def _write(self, out: Path, figures: bool) -> list[Path]:
         from shared_env.analysis.session import Session
 
-        out = Path(out)
         written: list[Path] = []
         record = self.record()
         trajectory, env = self.worst_case_trajectory()
