@@ -277,30 +277,23 @@ def _call(factory: Callable[..., Any], config: EnvConfig | None, *args: Any, **k
 
 def _split_top_level(text: str, spec: str) -> list[str]:
     """``text`` (the argument list of ``spec``) split at the commas outside parentheses and
-    brackets."""
-    parts, depth, brackets, current = [], 0, 0, []
+    brackets, which must pair up (``[(])`` does not)."""
+    opening_of = {")": "(", "]": "["}
+    parts, open_brackets, current = [], [], []
     for char in text:
-        if char == "(":
-            depth += 1
-        elif char == ")":
-            depth -= 1
-            if depth < 0:
-                raise ValueError(f"operator spec {spec!r} is invalid: unbalanced ')'")
-        elif char == "[":
-            brackets += 1
-        elif char == "]":
-            brackets -= 1
-            if brackets < 0:
-                raise ValueError(f"operator spec {spec!r} is invalid: unbalanced ']'")
-        if char == "," and depth == 0 and brackets == 0:
+        if char in "([":
+            open_brackets.append(char)
+        elif char in opening_of:
+            if not open_brackets or open_brackets[-1] != opening_of[char]:
+                raise ValueError(f"operator spec {spec!r} is invalid: unbalanced {char!r}")
+            open_brackets.pop()
+        if char == "," and not open_brackets:
             parts.append("".join(current))
             current = []
         else:
             current.append(char)
-    if depth != 0:
-        raise ValueError(f"operator spec {spec!r} is invalid: unbalanced '('")
-    if brackets != 0:
-        raise ValueError(f"operator spec {spec!r} is invalid: unbalanced '['")
+    if open_brackets:
+        raise ValueError(f"operator spec {spec!r} is invalid: unbalanced {open_brackets[-1]!r}")
     parts.append("".join(current))
     return [p.strip() for p in parts]
 

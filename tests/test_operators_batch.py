@@ -260,6 +260,7 @@ def test_operator_specs_carry_keyword_arguments():
         ("waypoints(points=[[1, 2]]])", r"unbalanced '\]'"),
         ("waypoints(points=[[1, 2], [3, 4])", r"unbalanced '\['"),
         ("waypoints(points=[x])", r"points='\[x\]' is not a list of numbers"),
+        ("waypoints(points=[(1])", r"unbalanced '\]'"),
     ],
 )
 def test_an_argument_an_operator_does_not_take_is_named_before_anything_is_built(spec, expected):

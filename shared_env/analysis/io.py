@@ -3,7 +3,8 @@
 A command that writes several files into one folder also keeps them from two runs apart:
 :func:`remove_outputs` deletes what an earlier run of it left there before the run writes its
 configuration, and :func:`deferred_interrupts` holds Ctrl-C and SIGTERM while a set of files
-that belong together (a model and its record, a table and its settings) is written.
+that belong together (a table and its settings, a search's worst case and its record) is
+written.
 """
 
 from __future__ import annotations

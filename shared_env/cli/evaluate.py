@@ -29,7 +29,9 @@ import argparse
 import json
 import shlex
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import shared_env
 from agents import MODELS_DIR, OPERATORS, PPO_MODELS, make_operator
@@ -150,6 +152,30 @@ def trained_on(names: list[str]) -> dict[str, list[str]]:
     return found
 
 
+def write_table(
+    out: Path,
+    stem: str,
+    rows: list[dict],
+    markdown: str,
+    record: dict,
+    figure: Callable[[Path], Any] | None = None,
+) -> None:
+    """``<stem>.csv``, ``<stem>.md``, ``<stem>.png`` (when ``figure`` draws one) and
+    ``<stem>.json`` (the settings) into ``out``, written together with Ctrl-C held, after the
+    files an earlier evaluation of that kind left there are removed."""
+    with deferred_interrupts():
+        remove_outputs(out, (f"{stem}.*",))
+        written = [
+            write_csv(out / f"{stem}.csv", rows),
+            atomic_write_text(out / f"{stem}.md", markdown),
+        ]
+        if figure is not None:
+            figure(out / f"{stem}.png")
+            written.append(out / f"{stem}.png")
+        written.append(write_json(out / f"{stem}.json", record))
+    print("wrote " + ", ".join(str(path) for path in written))
+
+
 def settings(args: argparse.Namespace, overrides: dict, argv: list[str] | None) -> dict:
     """What the JSON file beside a table records."""
     return {
@@ -180,19 +206,13 @@ def heldout(args: argparse.Namespace, operators: dict, overrides: dict, argv: li
     )
     table = markdown_table(rows, HELDOUT_COLUMNS)
     print(table)
-    out = Path(args.out)
-    with deferred_interrupts():  # the three files are written together, or not at all
-        remove_outputs(out, ("heldout.*",))
-        write_csv(out / "heldout.csv", rows)
-        atomic_write_text(
-            out / "heldout.md",
-            f"# Held-out evaluation\n\n{args.episodes} seeded episodes per row (seeds "
-            f"{args.seed}..{args.seed + args.episodes - 1}). held out: `scenario` = the model "
-            "never trained on that scenario, `seeds` = trained on the scenario but not on these "
-            f"seeds, `-` = no training record (scripted operators). {TABLE_NOTE}\n\n" + table,
-        )
-        write_json(out / "heldout.json", settings(args, overrides, argv))
-    print(f"wrote {out / 'heldout.csv'}, {out / 'heldout.md'} and {out / 'heldout.json'}")
+    markdown = (
+        f"# Held-out evaluation\n\n{args.episodes} seeded episodes per row (seeds {args.seed}.."
+        f"{args.seed + args.episodes - 1}). held out: `scenario` = the model never trained on "
+        "that scenario, `seeds` = trained on the scenario but not on these seeds, `-` = no "
+        f"training record (scripted operators). {TABLE_NOTE}\n\n" + table
+    )
+    write_table(Path(args.out), "heldout", rows, markdown, settings(args, overrides, argv))
     return 0
 
 
@@ -230,23 +250,22 @@ def likeness(args: argparse.Namespace, operators: dict, overrides: dict, argv: l
     columns = [(c, c, "text" if c in ("operator", "source") else "number") for c in TABLE_COLUMNS]
     text = markdown_table(table, columns)
     print(text)
-    out = Path(args.out)
-    with deferred_interrupts():  # the four files are written together, or not at all
-        remove_outputs(out, ("likeness.*",))
-        write_csv(out / "likeness.csv", [{c: row[c] for c in TABLE_COLUMNS} for row in table])
-        atomic_write_text(
-            out / "likeness.md",
-            f"# Human-likeness of the operators' inputs\n\n{args.episodes} seeded episodes per "
-            f"operator on {args.scenario} behind the harmonic filter (seeds {args.seed}..), and "
-            "the recorded sessions. bandwidth_hz: frequency below which 90% of the power of u_h "
-            "lies (episode median); jerk_rms: RMS of d^2 u_h/dt^2 (rad/s^3); latency_s: median "
-            "time from entering M_h to the first change of u_h by more than 0.05 rad/s "
-            "(no_reaction: share of entries with none); time_to_target: successful episodes' "
-            "duration (s).\n\n" + text,
-        )
-        likeness_figure(table, out / "likeness.png")
-        write_json(out / "likeness.json", settings(args, overrides, argv))
-    print(f"wrote {out / 'likeness.csv'}, {out / 'likeness.md'} and {out / 'likeness.png'}")
+    markdown = (
+        f"# Human-likeness of the operators' inputs\n\n{args.episodes} seeded episodes per "
+        f"operator on {args.scenario} behind the harmonic filter (seeds {args.seed}..), and the "
+        "recorded sessions. bandwidth_hz: frequency below which 90% of the power of u_h lies "
+        "(episode median); jerk_rms: RMS of d^2 u_h/dt^2 (rad/s^3); latency_s: median time from "
+        "entering M_h to the first change of u_h by more than 0.05 rad/s (no_reaction: share of "
+        "entries with none); time_to_target: successful episodes' duration (s).\n\n" + text
+    )
+    write_table(
+        Path(args.out),
+        "likeness",
+        [{c: row[c] for c in TABLE_COLUMNS} for row in table],
+        markdown,
+        settings(args, overrides, argv),
+        figure=lambda path: likeness_figure(table, path),
+    )
     return 0
 
 
@@ -292,17 +311,11 @@ def main(argv: list[str] | None = None) -> int:
     rows = evaluation_rows(operators, args.episodes, args.seed, args.scenario, config=overrides)
     table = markdown_table(rows)
     print(table)
-    out = Path(args.out)
-    with deferred_interrupts():  # the three files are written together, or not at all
-        remove_outputs(out, ("evaluation.*",))
-        write_csv(out / "evaluation.csv", rows)
-        atomic_write_text(
-            out / "evaluation.md",
-            f"# Operator evaluation on {args.scenario}\n\n{args.episodes} seeded episodes per "
-            f"row (seeds {args.seed}..{args.seed + args.episodes - 1}). {TABLE_NOTE}\n\n" + table,
-        )
-        write_json(out / "evaluation.json", settings(args, overrides, argv))
-    print(f"wrote {out / 'evaluation.csv'}, {out / 'evaluation.md'} and {out / 'evaluation.json'}")
+    markdown = (
+        f"# Operator evaluation on {args.scenario}\n\n{args.episodes} seeded episodes per row "
+        f"(seeds {args.seed}..{args.seed + args.episodes - 1}). {TABLE_NOTE}\n\n" + table
+    )
+    write_table(Path(args.out), "evaluation", rows, markdown, settings(args, overrides, argv))
     return 0
 
 
