@@ -38,7 +38,9 @@ _SCHEME = re.compile(r"^[A-Za-z][A-Za-z0-9+.-]*:")
 
 
 def repository_files(root: Path = ROOT) -> list[Path]:
-    """The repository's files: tracked and untracked-but-not-ignored, or a walk without git."""
+    """The repository's files: tracked and untracked-but-not-ignored, or a walk without git;
+    never the files of a virtual environment made inside the checkout (a folder holding a
+    ``pyvenv.cfg``, whatever its name), which are not the project's."""
     try:
         listed = subprocess.run(
             ["git", "ls-files", "--cached", "--others", "--exclude-standard", "-z"],
@@ -47,7 +49,7 @@ def repository_files(root: Path = ROOT) -> list[Path]:
             check=True,
         ).stdout
     except (OSError, subprocess.CalledProcessError):
-        return [
+        files = [
             path
             for path in root.rglob("*")
             if path.is_file()
@@ -56,8 +58,11 @@ def repository_files(root: Path = ROOT) -> list[Path]:
                 for part in path.relative_to(root).parts
             )
         ]
-    names = [name for name in listed.decode().split("\0") if name]
-    return [root / name for name in names if (root / name).is_file()]
+    else:
+        names = [name for name in listed.decode().split("\0") if name]
+        files = [root / name for name in names if (root / name).is_file()]
+    environments = {path.parent for path in root.glob("*/pyvenv.cfg")}
+    return [path for path in files if not environments & set(path.parents)]
 
 
 def markdown_files(root: Path = ROOT) -> list[Path]:
@@ -204,3 +209,11 @@ def test_a_forbidden_reference_is_reported(tmp_path: Path) -> None:
     notes.write_text("as in " + "PAPER" + "_NOTES" + ", and .." + "/shared/paper.txt\n")
     assert forbidden_references(clean) == []
     assert forbidden_references(notes) == ["notes file", "sibling shared folder"]
+
+
+def test_a_virtual_environment_inside_the_checkout_is_not_the_projects(tmp_path):
+    (tmp_path / "README.md").write_text("# project\n")
+    (tmp_path / "myenv" / "lib").mkdir(parents=True)
+    (tmp_path / "myenv" / "pyvenv.cfg").write_text("home = /usr/bin\n")
+    (tmp_path / "myenv" / "lib" / "LICENSE.md").write_text("[broken](nowhere.md)\n")
+    assert [p.name for p in markdown_files(tmp_path)] == ["README.md"]
