@@ -103,10 +103,9 @@ def _canonical(value: Any) -> Any:
     return value
 
 
-def parse_scenario(spec: str) -> Scenario:
-    """A scenario from ``"name"`` or ``"name:start"`` (a named start such as paper-single's Z2);
-    the name may be a scenario file (``room.toml``, ``room.toml:Z1``): :func:`make_scenario`."""
-    return make_scenario(spec)
+#: A cell's scenario from ``"name"``, ``"name:start"`` (a named start such as paper-single's
+#: Z2), a scenario file or ``"room.toml:Z1"``: :func:`~shared_env.scenarios.make_scenario`.
+parse_scenario = make_scenario
 
 
 Overrides = tuple[tuple[str, Any], ...]
@@ -769,6 +768,19 @@ def resolved_configuration(sweep: Sweep) -> dict[str, Any]:
     return _canonical({"sweep": sweep.to_dict(), "shared_env_version": __version__, "cells": cells})
 
 
+def check_operators(sweep: Sweep, operator_factory: OperatorFactory) -> None:
+    """Build the operator of every cell once, with the cell's configuration, before anything
+    runs, so that a value an operator refuses (``noisy(eps=2)``) is a ValueError naming it here
+    rather than in a worker process."""
+    built: set[tuple[str, str]] = set()
+    for cell in sweep.cells():
+        config = cell.config()
+        key = (cell.operator, repr(config))
+        if key not in built:
+            operator_factory(cell.operator, config)
+            built.add(key)
+
+
 #: The files of :func:`run_sweep`'s report (glob patterns; the cell files are kept apart).
 REPORT_OUTPUTS = ("episodes.parquet", "episodes.csv", "summary.*", "tradeoff.*")
 
@@ -812,8 +824,7 @@ def run_sweep(
     workers = workers if workers is not None else min(2, os.cpu_count() or 1)
     if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers={workers!r} is invalid: must be an integer >= 1")
-    for name in sweep.operators:
-        operator_factory(name, EnvConfig())
+    check_operators(sweep, operator_factory)
     out = Path(out)
     cells_dir = out / "cells"
     cells_dir.mkdir(parents=True, exist_ok=True)
@@ -905,6 +916,7 @@ __all__ = [
     "Sweep",
     "SweepResult",
     "cell_file_problem",
+    "check_operators",
     "read_cell",
     "rows_checksum",
     "write_cell",

@@ -32,7 +32,7 @@ import sys
 from typing import Any
 
 from agents import OPERATORS, make_operator
-from shared_env.analysis.benchmark import PRESETS, Sweep, run_sweep
+from shared_env.analysis.benchmark import PRESETS, Sweep, check_operators, run_sweep
 from shared_env.analysis.paths import argument_type, output_folder
 from shared_env.cli.common import (
     CommandParser,
@@ -53,18 +53,6 @@ def operator_factory(name: str, config: EnvConfig) -> Any:
     """The operator ``name`` (an agents.OPERATORS name or spec) built for a cell's configuration:
     it gets the cell's dt and U_h (:func:`agents.make_operator`)."""
     return make_operator(name, config=config)
-
-
-def check_operators(sweep: Sweep) -> None:
-    """Build each cell's operator once before the sweep runs, so that a value an operator
-    refuses (``noisy(eps=2)``) is a ValueError here, naming it, rather than in a worker."""
-    built: set[tuple[str, str]] = set()
-    for cell in sweep.cells():
-        config = cell.config()
-        key = (cell.operator, repr(config))
-        if key not in built:
-            operator_factory(cell.operator, config)
-            built.add(key)
 
 
 def parse_value(text: str) -> Any:
@@ -244,7 +232,8 @@ def main(argv: list[str] | None = None) -> int:
     require("shared-env benchmark", *needed)
     try:
         sweep = build_sweep(args)
-        check_operators(sweep)
+        # run_sweep checks them too; here a refused value is one error: line before the run.
+        check_operators(sweep, operator_factory)
     except ValueError as error:
         raise SystemExit(str(error)) from error
     out = str(out_folder(args.out, default_out(sweep, args.preset)))
